@@ -1,0 +1,236 @@
+"""The stopping-path certificate F (paper eq 22–24, 34–40; DESIGN §2.3, §3).
+
+From a next state ``(q', v')`` each joint stops toward the limit it moves to along the
+critically damped ray of the phase plane: with ``e`` the distance to the stopping target
+``T`` and ``λ = |v'|/e`` (``λ = k/2``),
+
+    q = T − σ ρ e,    q̇ = ρ v',    q̈ = −ρ λ v',      ρ = exp(−λ t) ∈ (0, 1].
+
+Both joints run on one clock, so ``ρ_slave = ρ_master^(λ_s/λ_m)``: the certificate
+bisects the master's ρ into cells and encloses the slave's ρ by a sound power, which
+is much tighter than independent ``ρ1, ρ2 ∈ [0, 1]`` (DESIGN §3a).
+
+A state box is *certified* (returns 1) when the interval enclosure of the torque
+``M(q) q̈ + C(q, q̇) q̇ + G(q)`` over every cell stays within ``±τ_max``; it is proven
+*infeasible* (−1) when some cell's enclosure lies wholly outside, since every path from
+the box passes through every ρ of that cell; otherwise it is undecided (0).
+
+The guard's parameter vector ``P`` (layout below) starts with the model vector, so the
+dynamics kernels accept it directly.
+"""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from .interval import add, dn, hull, icos, ipow01, isin, mul, scale, sqr, sub, up
+
+# Layout of the parameter vector shared by the numba kernels.
+P_A, P_B, P_D, P_G1, P_G2 = 0, 1, 2, 3, 4
+P_QMIN1, P_QMAX1, P_QMIN2, P_QMAX2 = 5, 6, 7, 8
+P_VMAX1, P_VMAX2, P_TMAX1, P_TMAX2 = 9, 10, 11, 12
+P_DT, P_EPS, P_MHARD, P_MSTOP = 13, 14, 15, 16
+P_BUDGET, P_DEPTH, P_NSUB = 17, 18, 19
+P_KP, P_KV, P_OBJ, P_REFINE = 20, 21, 22, 23
+P_SIZE = 24
+
+CERTIFIED, UNDECIDED, INFEASIBLE = 1, 0, -1
+
+
+@njit(cache=True)
+def _joint_path(ql, qh, vl, vh, t_lo, t_hi):
+    """Per-joint stopping-path data for a state box, stopping at targets ``t_lo``/``t_hi``.
+
+    Returns ``(status, up, dn)``: ``status`` is 1 when a path exists for every point,
+    0/−1 as for F; ``up``/``dn`` are tuples ``(flag, target, e_lo, e_hi, v_lo, v_hi,
+    amag_lo, amag_hi, lam_lo, lam_hi)`` for the part of the box moving up/down.
+    """
+    z = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    upd = z
+    dnd = z
+    status = 1
+    if vh > 0.0:
+        tgt = t_hi
+        el = dn(tgt - qh)
+        eh = up(tgt - ql)
+        v0 = max(vl, 0.0)
+        if el <= 0.0:
+            if vl > 0.0 and eh <= 0.0:
+                return -1, z, z
+            status = 0
+        else:
+            al, _ = sqr(v0, v0)
+            _, ah = sqr(vh, vh)
+            upd = (1.0, tgt, el, eh, v0, vh, dn(al / eh), up(ah / el), dn(v0 / eh), up(vh / el))
+    if vl < 0.0:
+        tgt = t_lo
+        el = dn(ql - tgt)
+        eh = up(qh - tgt)
+        v1 = min(vh, 0.0)
+        if el <= 0.0:
+            if vh < 0.0 and eh <= 0.0:
+                return -1, z, z
+            status = 0
+        else:
+            al, _ = sqr(v1, v1)
+            _, ah = sqr(vl, vl)
+            dnd = (1.0, tgt, el, eh, vl, v1, dn(al / eh), up(ah / el), dn(-v1 / eh), up(-vl / el))
+    return status, upd, dnd
+
+
+@njit(cache=True, inline="always")
+def _cell_state(upd, dnd, ql, qh, rl, rh):
+    """Enclosures of (q, q̇, q̈) of one joint for ρ ∈ [rl, rh]."""
+    pl = np.inf
+    ph = -np.inf
+    vl_ = np.inf
+    vh_ = -np.inf
+    al_ = np.inf
+    ah_ = -np.inf
+    if upd[0] > 0.0:
+        tgt, el, eh, v0, v1, a0, a1 = upd[1], upd[2], upd[3], upd[4], upd[5], upd[6], upd[7]
+        pl = min(pl, dn(tgt - up(rh * eh)))
+        ph = max(ph, up(tgt - dn(rl * el)))
+        vl_ = min(vl_, dn(rl * v0))
+        vh_ = max(vh_, up(rh * v1))
+        al_ = min(al_, -up(rh * a1))
+        ah_ = max(ah_, -dn(rl * a0))
+    if dnd[0] > 0.0:
+        tgt, el, eh, v0, v1, a0, a1 = dnd[1], dnd[2], dnd[3], dnd[4], dnd[5], dnd[6], dnd[7]
+        pl = min(pl, dn(tgt + dn(rl * el)))
+        ph = max(ph, up(tgt + up(rh * eh)))
+        vl_ = min(vl_, dn(rh * v0))
+        vh_ = max(vh_, up(rl * v1))
+        al_ = min(al_, dn(rl * a0))
+        ah_ = max(ah_, up(rh * a1))
+    if upd[0] == 0.0 and dnd[0] == 0.0:
+        # v' = 0 exactly: the joint holds its position.
+        return ql, qh, 0.0, 0.0, 0.0, 0.0
+    return pl, ph, vl_, vh_, al_, ah_
+
+
+@njit(cache=True)
+def path_torque(P, p1l, p1h, v1l, v1h, a1l, a1h, p2l, p2h, v2l, v2h, a2l, a2h):
+    """Enclosure of ``τ = M(q) q̈ + C(q, q̇) q̇ + G(q)`` over boxes of (q, q̇, q̈)."""
+    a = P[P_A]
+    b = P[P_B]
+    d = P[P_D]
+    c2l, c2h = icos(p2l, p2h)
+    s2l, s2h = isin(p2l, p2h)
+    m11l, m11h = dn(a + dn(2.0 * b * c2l)), up(a + up(2.0 * b * c2h))
+    m12l, m12h = dn(d + dn(b * c2l)), up(d + up(b * c2h))
+    x1 = mul(m11l, m11h, a1l, a1h)
+    x2 = mul(m12l, m12h, a2l, a2h)
+    vv = mul(v1l, v1h, v2l, v2h)
+    v22 = sqr(v2l, v2h)
+    cor = add(2.0 * vv[0], 2.0 * vv[1], v22[0], v22[1])
+    bs = scale(b, s2l, s2h)
+    c1 = mul(bs[0], bs[1], cor[0], cor[1])
+    x12 = add(x1[0], x1[1], x2[0], x2[1])
+    t1 = sub(x12[0], x12[1], c1[0], c1[1])
+    y1 = mul(m12l, m12h, a1l, a1h)
+    y2 = scale(d, a2l, a2h)
+    v11 = sqr(v1l, v1h)
+    c2 = mul(bs[0], bs[1], v11[0], v11[1])
+    y12 = add(y1[0], y1[1], y2[0], y2[1])
+    t2 = add(y12[0], y12[1], c2[0], c2[1])
+    if P[P_G1] != 0.0 or P[P_G2] != 0.0:
+        cq1 = icos(p1l, p1h)
+        s12 = add(p1l, p1h, p2l, p2h)
+        cq12 = icos(s12[0], s12[1])
+        g12 = scale(P[P_G2], cq12[0], cq12[1])
+        g11 = scale(P[P_G1], cq1[0], cq1[1])
+        g1 = add(g11[0], g11[1], g12[0], g12[1])
+        t1 = add(t1[0], t1[1], g1[0], g1[1])
+        t2 = add(t2[0], t2[1], g12[0], g12[1])
+    return t1[0], t1[1], t2[0], t2[1]
+
+
+@njit(cache=True)
+def certify_state(P, q1l, q1h, q2l, q2h, v1l, v1h, v2l, v2h):
+    """F for a box of next states (positions [rad], velocities [rad/s]): 1, 0 or −1."""
+    status = 1
+    # Position and velocity constraints (eq 32, |q̇| ≤ v_max), both sides.
+    for i in range(2):
+        ql = q1l if i == 0 else q2l
+        qh = q1h if i == 0 else q2h
+        vl = v1l if i == 0 else v2l
+        vh = v1h if i == 0 else v2h
+        hlo = P[P_QMIN1 + 2 * i] + P[P_MHARD]
+        hhi = P[P_QMAX1 + 2 * i] - P[P_MHARD]
+        vmax = P[P_VMAX1 + i]
+        if ql > hhi or qh < hlo or vl > vmax or vh < -vmax:
+            return -1
+        if qh > hhi or ql < hlo or vh > vmax or vl < -vmax:
+            status = 0
+    if status == 0:
+        return 0
+    ms = P[P_MHARD] + P[P_MSTOP]
+    s1, u1, d1 = _joint_path(q1l, q1h, v1l, v1h, P[P_QMIN1] + ms, P[P_QMAX1] - ms)
+    if s1 == -1:
+        return -1
+    s2, u2, d2 = _joint_path(q2l, q2h, v2l, v2h, P[P_QMIN2] + ms, P[P_QMAX2] - ms)
+    if s2 == -1:
+        return -1
+    if s1 == 0 or s2 == 0:
+        return 0
+    lam1h = max(u1[9], d1[9])
+    lam2h = max(u2[9], d2[9])
+    lam1l = min(u1[8] if u1[0] > 0 else np.inf, d1[8] if d1[0] > 0 else np.inf)
+    lam2l = min(u2[8] if u2[0] > 0 else np.inf, d2[8] if d2[0] > 0 else np.inf)
+    if lam1l == np.inf:
+        lam1l = 0.0
+    if lam2l == np.inf:
+        lam2l = 0.0
+    master1 = lam1h >= lam2h
+    if master1:
+        lml, lmh, lsl, lsh = lam1l, lam1h, lam2l, lam2h
+    else:
+        lml, lmh, lsl, lsh = lam2l, lam2h, lam1l, lam1h
+    if lmh <= 0.0:
+        rl, rh = 0.0, 0.0
+    else:
+        rl = dn(lsl / lmh)
+        rh = up(lsh / lml) if lml > 0.0 else np.inf
+        rl = max(rl, 0.0)
+    t1max = P[P_TMAX1]
+    t2max = P[P_TMAX2]
+    depth_max = int(P[P_DEPTH])
+    # Depth-first bisection of the master's ρ ∈ [0, 1].
+    st_lo = np.empty(depth_max + 2)
+    st_hi = np.empty(depth_max + 2)
+    st_d = np.empty(depth_max + 2, dtype=np.int64)
+    st_lo[0] = 0.0
+    st_hi[0] = 1.0
+    st_d[0] = 0
+    n = 1
+    result = 1
+    while n > 0:
+        n -= 1
+        ra = st_lo[n]
+        rb = st_hi[n]
+        dep = st_d[n]
+        sl, sh = ipow01(ra, rb, rl, rh)
+        if master1:
+            r1l, r1h, r2l, r2h = ra, rb, sl, sh
+        else:
+            r1l, r1h, r2l, r2h = sl, sh, ra, rb
+        p1l, p1h, w1l, w1h, a1l, a1h = _cell_state(u1, d1, q1l, q1h, r1l, r1h)
+        p2l, p2h, w2l, w2h, a2l, a2h = _cell_state(u2, d2, q2l, q2h, r2l, r2h)
+        t1l, t1h, t2l, t2h = path_torque(P, p1l, p1h, w1l, w1h, a1l, a1h,
+                                         p2l, p2h, w2l, w2h, a2l, a2h)
+        if t1l > t1max or t1h < -t1max or t2l > t2max or t2h < -t2max:
+            return -1
+        if t1l < -t1max or t1h > t1max or t2l < -t2max or t2h > t2max:
+            if dep >= depth_max:
+                result = 0
+                continue
+            mid = 0.5 * (ra + rb)
+            st_lo[n] = ra
+            st_hi[n] = mid
+            st_d[n] = dep + 1
+            st_lo[n + 1] = mid
+            st_hi[n + 1] = rb
+            st_d[n + 1] = dep + 1
+            n += 2
+    return result

@@ -1,0 +1,137 @@
+"""Two-link rigid-arm dynamics (DESIGN §1), shared by the guard, baselines, plant and FMUs.
+
+The numba kernels take the lumped model vector ``[a, b, d, g1, g2]`` of
+:meth:`guard.params.ArmParams.model_vector` and plain floats, so the guard's whole
+search can run inside one compiled call. :class:`TwoLinkArm` is the numpy API over them.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from .params import ArmParams
+
+__all__ = ["TwoLinkArm", "mass_matrix", "bias", "forward", "inverse", "zoh_step",
+           "forward_kinematics"]
+
+
+@njit(cache=True, inline="always")
+def mass_matrix(m, q2):
+    """Inertia matrix entries ``(M11, M12, M22)`` at joint-2 angle ``q2``."""
+    c = math.cos(q2)
+    return m[0] + 2.0 * m[1] * c, m[2] + m[1] * c, m[2]
+
+
+@njit(cache=True, inline="always")
+def bias(m, q1, q2, dq1, dq2):
+    """``h = C(q, dq) dq + G(q)`` [N·m]."""
+    s = math.sin(q2)
+    c12 = math.cos(q1 + q2)
+    h1 = -m[1] * s * (2.0 * dq1 * dq2 + dq2 * dq2) + m[3] * math.cos(q1) + m[4] * c12
+    h2 = m[1] * s * dq1 * dq1 + m[4] * c12
+    return h1, h2
+
+
+@njit(cache=True, inline="always")
+def solve2(m11, m12, m22, r1, r2):
+    det = m11 * m22 - m12 * m12
+    return (m22 * r1 - m12 * r2) / det, (m11 * r2 - m12 * r1) / det
+
+
+@njit(cache=True)
+def forward(m, q1, q2, dq1, dq2, t1, t2):
+    """Joint accelerations ``M⁻¹ (τ − h)`` [rad/s²]."""
+    m11, m12, m22 = mass_matrix(m, q2)
+    h1, h2 = bias(m, q1, q2, dq1, dq2)
+    return solve2(m11, m12, m22, t1 - h1, t2 - h2)
+
+
+@njit(cache=True)
+def inverse(m, q1, q2, dq1, dq2, a1, a2):
+    """Torques ``M a + h`` [N·m] realizing accelerations ``a``."""
+    m11, m12, m22 = mass_matrix(m, q2)
+    h1, h2 = bias(m, q1, q2, dq1, dq2)
+    return m11 * a1 + m12 * a2 + h1, m12 * a1 + m22 * a2 + h2
+
+
+@njit(cache=True)
+def zoh_step(m, q1, q2, dq1, dq2, t1, t2, dt, nsub):
+    """Integrate the continuous dynamics over ``dt`` under a held torque (RK4, ``nsub`` sub-steps).
+
+    Returns ``(q1, q2, dq1, dq2, q1_lo, q1_hi, q2_lo, q2_hi)``: the end state and the range of
+    each joint position over the sub-step grid (to catch a mid-step excursion).
+    """
+    h = dt / nsub
+    lo1 = hi1 = q1
+    lo2 = hi2 = q2
+    for _ in range(nsub):
+        a1, a2 = forward(m, q1, q2, dq1, dq2, t1, t2)
+        k1q1, k1q2, k1v1, k1v2 = dq1, dq2, a1, a2
+        a1, a2 = forward(m, q1 + 0.5 * h * k1q1, q2 + 0.5 * h * k1q2,
+                         dq1 + 0.5 * h * k1v1, dq2 + 0.5 * h * k1v2, t1, t2)
+        k2q1, k2q2, k2v1, k2v2 = dq1 + 0.5 * h * k1v1, dq2 + 0.5 * h * k1v2, a1, a2
+        a1, a2 = forward(m, q1 + 0.5 * h * k2q1, q2 + 0.5 * h * k2q2,
+                         dq1 + 0.5 * h * k2v1, dq2 + 0.5 * h * k2v2, t1, t2)
+        k3q1, k3q2, k3v1, k3v2 = dq1 + 0.5 * h * k2v1, dq2 + 0.5 * h * k2v2, a1, a2
+        a1, a2 = forward(m, q1 + h * k3q1, q2 + h * k3q2, dq1 + h * k3v1, dq2 + h * k3v2, t1, t2)
+        k4q1, k4q2, k4v1, k4v2 = dq1 + h * k3v1, dq2 + h * k3v2, a1, a2
+        q1 += h / 6.0 * (k1q1 + 2 * k2q1 + 2 * k3q1 + k4q1)
+        q2 += h / 6.0 * (k1q2 + 2 * k2q2 + 2 * k3q2 + k4q2)
+        dq1 += h / 6.0 * (k1v1 + 2 * k2v1 + 2 * k3v1 + k4v1)
+        dq2 += h / 6.0 * (k1v2 + 2 * k2v2 + 2 * k3v2 + k4v2)
+        lo1 = min(lo1, q1)
+        hi1 = max(hi1, q1)
+        lo2 = min(lo2, q2)
+        hi2 = max(hi2, q2)
+    return q1, q2, dq1, dq2, lo1, hi1, lo2, hi2
+
+
+@njit(cache=True, inline="always")
+def forward_kinematics(l1, l2, q1, q2):
+    """End-effector ``(x, y)`` [m]."""
+    return (l1 * math.cos(q1) + l2 * math.cos(q1 + q2),
+            l1 * math.sin(q1) + l2 * math.sin(q1 + q2))
+
+
+class TwoLinkArm:
+    """Numpy view of the dynamics of one :class:`ArmParams`.
+
+    All methods take joint vectors of shape ``(2,)`` and return arrays of shape ``(2,)``
+    or ``(2, 2)``.
+    """
+
+    def __init__(self, params: ArmParams):
+        self.params = params
+        self.m = params.model_vector()
+
+    def M(self, q) -> np.ndarray:
+        """Inertia matrix [kg·m²], shape (2, 2)."""
+        m11, m12, m22 = mass_matrix(self.m, float(q[1]))
+        return np.array([[m11, m12], [m12, m22]])
+
+    def Cdq(self, q, dq) -> np.ndarray:
+        """Coriolis/centrifugal torque ``C(q, dq) dq`` [N·m]."""
+        s = math.sin(q[1])
+        b = self.m[1]
+        return np.array([-b * s * (2 * dq[0] * dq[1] + dq[1] ** 2), b * s * dq[0] ** 2])
+
+    def G(self, q) -> np.ndarray:
+        """Gravity torque [N·m]."""
+        c12 = math.cos(q[0] + q[1])
+        return np.array([self.m[3] * math.cos(q[0]) + self.m[4] * c12, self.m[4] * c12])
+
+    def forward_dynamics(self, q, dq, tau) -> np.ndarray:
+        """Joint accelerations [rad/s²] under torque ``tau``."""
+        return np.array(forward(self.m, float(q[0]), float(q[1]), float(dq[0]), float(dq[1]),
+                                float(tau[0]), float(tau[1])))
+
+    def inverse_dynamics(self, q, dq, ddq) -> np.ndarray:
+        """Torque [N·m] giving accelerations ``ddq``."""
+        return np.array(inverse(self.m, float(q[0]), float(q[1]), float(dq[0]), float(dq[1]),
+                                float(ddq[0]), float(ddq[1])))
+
+    def fk(self, q) -> np.ndarray:
+        """End-effector position ``(x, y)`` [m]."""
+        return np.array(forward_kinematics(self.params.l1, self.params.l2, float(q[0]), float(q[1])))

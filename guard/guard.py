@@ -1,0 +1,252 @@
+"""The interval-analysis guard: ``IntervalGuard.step(state, reference) -> Command``."""
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import certificate as C
+from .dynamics import zoh_step
+from .params import ArmParams, GuardParams, Limits
+from .search import computed_torque, guard_kernel
+
+__all__ = ["Mode", "State", "Reference", "Command", "IntervalGuard", "default_margins",
+           "max_acceleration", "validate_inputs"]
+
+
+class Mode(enum.IntEnum):
+    """What the guard did in a step (the FMU's ``mode`` output)."""
+
+    NOMINAL = 0      #: nominal torque passed unchanged
+    RESCHEDULED = 1  #: next velocity rescheduled (search or certified ray)
+    FALLBACK = 2     #: no certified action: maximum braking
+    BAD_INPUT = 3    #: inputs not finite or out of range: defined safe output
+
+
+@dataclass(frozen=True)
+class State:
+    """Measured joint state: ``q`` [rad], ``dq`` [rad/s], shape (2,) each."""
+
+    q: np.ndarray
+    dq: np.ndarray
+
+
+@dataclass(frozen=True)
+class Reference:
+    """Desired motion at time t: ``q`` [rad], ``dq`` [rad/s], ``ddq`` [rad/s²], shape (2,).
+
+    ``q_next`` [rad] is the reference one step later (eq 30); ``None`` extrapolates it.
+    ``tau_nom`` [N·m] replaces the guard's own computed-torque law when given.
+    """
+
+    q: np.ndarray
+    dq: np.ndarray
+    ddq: np.ndarray
+    q_next: np.ndarray | None = None
+    tau_nom: np.ndarray | None = None
+
+
+@dataclass(frozen=True)
+class Command:
+    """Torque to hold over the next step and how it was obtained.
+
+    Attributes
+    ----------
+    tau : ndarray, shape (2,)
+        Torque to apply [N·m], within the limits.
+    mode : Mode
+        See :class:`Mode`.
+    boxes : int
+        Boxes (and points) certified this step.
+    tau_raw : ndarray, shape (2,)
+        What the method asked for before clipping to the limits [N·m].
+    note : str
+        Why the input was rejected (mode 3), else empty.
+    """
+
+    tau: np.ndarray
+    mode: int = Mode.NOMINAL
+    boxes: int = 0
+    tau_raw: np.ndarray | None = None
+    note: str = ""
+
+
+def max_acceleration(arm: ArmParams, limits: Limits, n: int = 73) -> float:
+    """Largest joint acceleration [rad/s²] the torque limits allow, over q2 and |q̇| ≤ v_max."""
+    m = arm.model_vector()
+    tmax = np.array(limits.tau_max)
+    vmax = np.array(limits.v_max)
+    best = 0.0
+    for q2 in np.linspace(-math.pi, math.pi, n):
+        c, s = math.cos(q2), math.sin(q2)
+        M = np.array([[m[0] + 2 * m[1] * c, m[2] + m[1] * c], [m[2] + m[1] * c, m[2]]])
+        Mi = np.abs(np.linalg.inv(M))
+        cor = m[1] * abs(s) * np.array([3 * vmax[0] * vmax[1] + vmax[1] ** 2, vmax[0] ** 2])
+        grav = np.array([abs(m[3]) + abs(m[4]), abs(m[4])])
+        best = max(best, float(np.max(Mi @ (tmax + cor + grav))))
+    return best
+
+
+def default_margins(arm: ArmParams, limits: Limits, dt: float) -> tuple[float, float]:
+    """Default ``(margin, stop_margin)`` [rad].
+
+    ``margin`` covers the guard's own prediction error (RK4 on its model versus the
+    plant's integration); ``stop_margin = a_max δt²/32`` absorbs stopping paths faster than
+    one step, which a held torque cannot follow exactly (DESIGN §3a).
+    """
+    a_max = max_acceleration(arm, limits)
+    return 1e-7, a_max * dt * dt / 32.0
+
+
+#: A measured position this far beyond a limit [rad], or a speed this far (relative) beyond
+#: v_max, is rejected as bad input (mode 3); closer, it is taken as sensor noise and clamped.
+POSITION_TOLERANCE = 1e-3
+SPEED_TOLERANCE = 0.01
+
+
+def validate_inputs(q, dq, limits: Limits, tol: float = POSITION_TOLERANCE) -> str:
+    """Empty string when the measured state is usable, else the reason."""
+    vals = [*q, *dq]
+    if not all(math.isfinite(v) for v in vals):
+        return f"non-finite state q={list(q)} dq={list(dq)}"
+    for i in range(2):
+        if not (limits.q_min[i] - tol <= q[i] <= limits.q_max[i] + tol):
+            return f"q{i + 1}={q[i]:.6g} rad beyond [{limits.q_min[i]:.6g}, {limits.q_max[i]:.6g}]"
+        if abs(dq[i]) > limits.v_max[i] * (1 + SPEED_TOLERANCE):
+            return f"dq{i + 1}={dq[i]:.6g} rad/s beyond ±{limits.v_max[i]:.6g}"
+    return ""
+
+
+class IntervalGuard:
+    """The paper's guard, made correct (DESIGN §2–3).
+
+    Parameters
+    ----------
+    arm : ArmParams
+        The guard's model of the arm.
+    limits : Limits
+        Joint limits to enforce.
+    dt : float
+        Control period δt [s].
+    params : GuardParams, optional
+        Tuning; defaults are sensible for any arm and δt.
+    """
+
+    name = "interval"
+
+    def __init__(self, arm: ArmParams, limits: Limits, dt: float,
+                 params: GuardParams | None = None):
+        if not (math.isfinite(dt) and dt > 0):
+            raise ValueError(f"dt must be a finite number > 0, got {dt!r}")
+        self.arm = arm
+        self.limits = limits
+        self.dt = float(dt)
+        self.params = params = params or GuardParams()
+        m_hard, m_stop = default_margins(arm, limits, dt)
+        self.margin = m_hard if params.margin is None else params.margin
+        self.stop_margin = m_stop if params.stop_margin is None else params.stop_margin
+        P = np.zeros(C.P_SIZE)
+        P[0:5] = arm.model_vector()
+        P[C.P_QMIN1:C.P_QMAX2 + 1] = limits.vector()[0:4]
+        P[C.P_VMAX1], P[C.P_VMAX2] = limits.v_max
+        P[C.P_TMAX1], P[C.P_TMAX2] = limits.tau_max
+        P[C.P_DT] = self.dt
+        P[C.P_EPS] = params.eps
+        P[C.P_MHARD] = self.margin
+        P[C.P_MSTOP] = self.stop_margin
+        P[C.P_BUDGET] = params.max_boxes
+        P[C.P_DEPTH] = params.max_cell_depth
+        P[C.P_NSUB] = max(2, math.ceil(self.dt / 2.5e-4 - 1e-9))
+        P[C.P_KP] = params.kp
+        P[C.P_KV] = params.kv_eff
+        P[C.P_OBJ] = 0.0 if params.objective == "nominal" else 1.0
+        P[C.P_REFINE] = params.refine_iters
+        self.P = P
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the torque history (delay compensation)."""
+        self._pending = [(0.0, 0.0)] * self.params.delay_steps
+
+    def warmup(self) -> None:
+        """Compile (or load from cache) the numba kernels; no state is changed."""
+        q = np.array(self.limits.q_min) * 0.5 + np.array(self.limits.q_max) * 0.5
+        guard_kernel(self.P, q[0], q[1], 0.0, 0.0, 0.0, 0.0, q[0], q[1])
+        guard_kernel(self.P, self.limits.q_max[0] - 1e-3, q[1], 0.5, 0.0, 1e3, 0.0, 4.0, q[1])
+        from .search import brake_torque
+        brake_torque(self.P, q[0], q[1], 0.0, 0.0)
+
+    def nominal(self, q, dq, ref: Reference) -> tuple[float, float]:
+        """Computed-torque law (eq 4) on the guard's model [N·m]."""
+        return computed_torque(self.P, q[0], q[1], dq[0], dq[1], ref.q[0], ref.q[1],
+                               ref.dq[0], ref.dq[1], ref.ddq[0], ref.ddq[1])
+
+    def step(self, state: State, ref: Reference) -> Command:
+        """Torque to hold over ``[t, t + δt]`` given the state and reference at ``t``."""
+        q = (float(state.q[0]), float(state.q[1]))
+        dq = (float(state.dq[0]), float(state.dq[1]))
+        bad = validate_inputs(q, dq, self.limits)
+        if not bad and ref.tau_nom is None:
+            rv = [*ref.q, *ref.dq, *ref.ddq]
+            if not all(math.isfinite(float(v)) for v in rv):
+                bad = "non-finite reference"
+        if bad:
+            return self._safe_output(q, dq, bad)
+        P = self.P
+        dt = self.dt
+        # Within tolerance of a limit the measurement is clamped to what the guard keeps.
+        L, mh = self.limits, self.margin
+        q = (min(max(q[0], L.q_min[0] + mh), L.q_max[0] - mh),
+             min(max(q[1], L.q_min[1] + mh), L.q_max[1] - mh))
+        dq = (min(max(dq[0], -L.v_max[0]), L.v_max[0]), min(max(dq[1], -L.v_max[1]), L.v_max[1]))
+        shift = 0.0
+        for t1, t2 in self._pending:
+            # Torques already committed by a delaying master act before ours does.
+            q0, q1_, v0, v1, *_ = zoh_step(P, q[0], q[1], dq[0], dq[1], t1, t2, dt, int(P[C.P_NSUB]))
+            q, dq = (q0, q1_), (v0, v1)
+            shift += dt
+        if ref.tau_nom is not None:
+            tn = (float(ref.tau_nom[0]), float(ref.tau_nom[1]))
+            if not all(math.isfinite(v) for v in tn):
+                return self._safe_output(q, dq, "non-finite nominal torque")
+            rq = ref.q
+        else:
+            rq, rdq, rddq = _shift(ref, shift)
+            tn = computed_torque(P, q[0], q[1], dq[0], dq[1], rq[0], rq[1], rdq[0], rdq[1],
+                                 rddq[0], rddq[1])
+            rq = rq
+        if ref.q_next is not None and shift == 0.0:
+            qn = (float(ref.q_next[0]), float(ref.q_next[1]))
+        else:
+            rn = _shift(ref, shift + dt)[0]
+            qn = (rn[0], rn[1])
+        t1, t2, mode, boxes, _, _ = guard_kernel(P, q[0], q[1], dq[0], dq[1], tn[0], tn[1],
+                                                 qn[0], qn[1])
+        if self._pending:
+            self._pending = self._pending[1:] + [(t1, t2)]
+        return Command(np.array([t1, t2]), Mode(mode), int(boxes),
+                       np.array([t1, t2]) if mode else np.array(tn))
+
+    def _safe_output(self, q, dq, why: str) -> Command:
+        """Mode 3: brake toward rest if the state is finite, else zero torque."""
+        tau = np.zeros(2)
+        if all(math.isfinite(v) for v in (*q, *dq)):
+            from .search import brake_torque
+            tau = np.array(brake_torque(self.P, q[0], q[1],
+                                        float(np.clip(dq[0], -1e3, 1e3)),
+                                        float(np.clip(dq[1], -1e3, 1e3))))
+        if self._pending:
+            self._pending = self._pending[1:] + [(float(tau[0]), float(tau[1]))]
+        return Command(tau, Mode.BAD_INPUT, 0, tau.copy(), why)
+
+
+def _shift(ref: Reference, s: float):
+    """Reference extrapolated ``s`` seconds ahead (constant acceleration)."""
+    q = np.asarray(ref.q, float)
+    dq = np.asarray(ref.dq, float)
+    ddq = np.asarray(ref.ddq, float)
+    if s == 0.0:
+        return q, dq, ddq
+    return q + dq * s + 0.5 * ddq * s * s, dq + ddq * s, ddq

@@ -1,0 +1,183 @@
+"""Frozen parameter records: the arm, its limits, and the guard's tuning.
+
+All quantities are SI: kg, m, kg·m², rad, rad/s, N·m, s.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields, replace
+
+import numpy as np
+
+__all__ = ["ArmParams", "Limits", "GuardParams", "PAPER_ARM", "PAPER_HIGH", "PAPER_LOW"]
+
+
+def _check_positive(obj, names):
+    for n in names:
+        v = getattr(obj, n)
+        if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+            raise ValueError(f"{type(obj).__name__}.{n} must be a finite number > 0, got {v!r}")
+
+
+@dataclass(frozen=True)
+class ArmParams:
+    """Rigid planar two-link arm (DESIGN §1).
+
+    Parameters
+    ----------
+    m1, m2 : float
+        Link masses [kg].
+    l1, l2 : float
+        Link lengths [m].
+    lc1, lc2 : float
+        Distance of each link's centre of mass from its joint [m].
+    I1, I2 : float
+        Link inertias about their centres of mass [kg·m²].
+    g : float
+        Gravity along −y [m/s²]; 0 for the paper's horizontal arm.
+    """
+
+    m1: float = 4.185
+    m2: float = 2.854
+    l1: float = 0.1605
+    l2: float = 0.175
+    lc1: float = 0.1605 / 2
+    lc2: float = 0.175 / 2
+    I1: float = 4.185 * 0.1605**2 / 12
+    I2: float = 2.854 * 0.175**2 / 12
+    g: float = 0.0
+
+    def __post_init__(self):
+        _check_positive(self, ["m1", "m2", "l1", "l2", "lc1", "lc2", "I1", "I2"])
+        if not (isinstance(self.g, (int, float)) and math.isfinite(self.g) and self.g >= 0):
+            raise ValueError(f"ArmParams.g must be finite and >= 0, got {self.g!r}")
+
+    @classmethod
+    def rods(cls, m1: float, m2: float, l1: float, l2: float, g: float = 0.0) -> "ArmParams":
+        """Uniform slender rods: lci = li/2, Ii = mi li²/12 (the default assumption)."""
+        return cls(m1, m2, l1, l2, l1 / 2, l2 / 2, m1 * l1**2 / 12, m2 * l2**2 / 12, g)
+
+    def model_vector(self) -> np.ndarray:
+        """Lumped coefficients ``[a, b, d, g1, g2]`` used by the numba kernels.
+
+        ``M = [[a + 2b cos q2, d + b cos q2], [d + b cos q2, d]]``,
+        ``G = [g1 cos q1 + g2 cos(q1+q2), g2 cos(q1+q2)]``.
+        """
+        a = self.I1 + self.I2 + self.m1 * self.lc1**2 + self.m2 * (self.l1**2 + self.lc2**2)
+        b = self.m2 * self.l1 * self.lc2
+        d = self.I2 + self.m2 * self.lc2**2
+        g1 = self.g * (self.m1 * self.lc1 + self.m2 * self.l1)
+        g2 = self.g * self.m2 * self.lc2
+        return np.array([a, b, d, g1, g2], dtype=np.float64)
+
+    def scaled(self, mass_factor: float) -> "ArmParams":
+        """Same geometry, masses and inertias scaled (for model-mismatch scenarios)."""
+        return replace(self, m1=self.m1 * mass_factor, m2=self.m2 * mass_factor,
+                       I1=self.I1 * mass_factor, I2=self.I2 * mass_factor)
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Joint position, velocity and torque limits, per joint (index 0 = joint 1).
+
+    Parameters
+    ----------
+    q_min, q_max : tuple of float
+        Position limits [rad], ``q_min < q_max``.
+    v_max : tuple of float
+        Velocity bound ``|dq_i| <= v_max_i`` [rad/s].
+    tau_max : tuple of float
+        Torque bound ``|tau_i| <= tau_max_i`` [N·m].
+    """
+
+    q_min: tuple = (-2 * math.pi / 3, -2 * math.pi / 3)
+    q_max: tuple = (2 * math.pi / 3, 2 * math.pi / 3)
+    v_max: tuple = (3.0, 3.0)
+    tau_max: tuple = (2.5, 1.0)
+
+    def __post_init__(self):
+        for n in ("q_min", "q_max", "v_max", "tau_max"):
+            v = tuple(float(x) for x in getattr(self, n))
+            if len(v) != 2 or not all(math.isfinite(x) for x in v):
+                raise ValueError(f"Limits.{n} must be two finite numbers, got {getattr(self, n)!r}")
+            object.__setattr__(self, n, v)
+        for i in range(2):
+            if not self.q_min[i] < self.q_max[i]:
+                raise ValueError(f"Limits: q_min[{i}] must be < q_max[{i}]")
+            if self.v_max[i] <= 0:
+                raise ValueError(f"Limits.v_max[{i}] must be > 0")
+            if self.tau_max[i] <= 0:
+                raise ValueError(f"Limits.tau_max[{i}] must be > 0")
+
+    def vector(self) -> np.ndarray:
+        """``[qmin1, qmax1, qmin2, qmax2, vmax1, vmax2, taumax1, taumax2]``."""
+        return np.array([self.q_min[0], self.q_max[0], self.q_min[1], self.q_max[1],
+                         *self.v_max, *self.tau_max], dtype=np.float64)
+
+
+@dataclass(frozen=True)
+class GuardParams:
+    """Tuning of the interval guard.
+
+    Parameters
+    ----------
+    kp : float
+        Proportional gain of the computed-torque controller [1/s²].
+    kv : float or None
+        Derivative gain [1/s]; ``None`` gives the critically damped ``2*sqrt(kp)`` (eq 15).
+    eps : float
+        Smallest box width kept by the branch-and-bound [rad/s] (the paper's ε).
+    margin : float or None
+        Hard position margin [rad] absorbing the one-step prediction error;
+        ``None`` derives it from δt (see :func:`guard.guard.default_margins`).
+    stop_margin : float or None
+        Extra margin of the stopping target [rad]; ``None`` gives ``a_max δt²/32``.
+    delay_steps : int
+        Steps of actuation delay the master adds (1 for a Jacobi master).
+    max_boxes : int
+        Box budget of one branch-and-bound call.
+    max_cell_depth : int
+        Bisection depth of the stopping-path parameter ρ inside one certificate.
+    objective : str
+        ``"nominal"`` (closest certified velocity to the nominal controller's) or
+        ``"paper"`` (eq 30: closest next position to the reference).
+    refine_iters : int
+        Bisection steps refining the chosen velocity toward the target after the search.
+    """
+
+    kp: float = 400.0
+    kv: float | None = None
+    eps: float = 1e-3
+    margin: float | None = None
+    stop_margin: float | None = None
+    delay_steps: int = 0
+    max_boxes: int = 200
+    max_cell_depth: int = 4
+    objective: str = "nominal"
+    refine_iters: int = 12
+
+    def __post_init__(self):
+        _check_positive(self, ["kp", "eps"])
+        if self.kv is not None:
+            _check_positive(self, ["kv"])
+        for n in ("margin", "stop_margin"):
+            v = getattr(self, n)
+            if v is not None and not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"GuardParams.{n} must be >= 0 or None, got {v!r}")
+        for n in ("delay_steps", "max_boxes", "max_cell_depth", "refine_iters"):
+            v = getattr(self, n)
+            if not isinstance(v, (int, np.integer)) or v < 0:
+                raise ValueError(f"GuardParams.{n} must be a non-negative integer, got {v!r}")
+        if self.max_boxes < 1:
+            raise ValueError("GuardParams.max_boxes must be >= 1")
+        if self.objective not in ("nominal", "paper"):
+            raise ValueError(f"GuardParams.objective must be 'nominal' or 'paper', got {self.objective!r}")
+
+    @property
+    def kv_eff(self) -> float:
+        return 2.0 * math.sqrt(self.kp) if self.kv is None else float(self.kv)
+
+
+PAPER_ARM = ArmParams()
+PAPER_HIGH = Limits(tau_max=(2.5, 1.0))
+PAPER_LOW = Limits(tau_max=(1.0, 0.3))

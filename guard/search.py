@@ -1,0 +1,382 @@
+"""Rescheduling search (paper Section IV; DESIGN §2.4–2.6, §3) in one numba call.
+
+One guard step, from the measured state and the nominal torque:
+
+1. *Predict, don't assume*: integrate the nominal torque (clipped) exactly over the step
+   (zero-order hold, RK4); if that next state is certified, the nominal passes (mode 0).
+2. Otherwise reschedule the next velocity ``w`` (the Euler velocity realized by the step
+   torque ``τ = M (w − q̇)/δt + h``): best-first branch-and-bound over boxes of ``w``,
+   ordered by the objective's exact lower bound on each box, starting from ``Q0`` (hull of
+   the torque parallelogram ∩ velocity ∩ position limits). The next state of a box is the
+   trapezoidal step (eq 7–8) plus an enclosure of its difference to the exact ZOH step,
+   sampled at the corners of the torque box and inflated.
+3. The first certified box popped is optimal; its best point is pushed toward the target by
+   point bisection, then re-certified on the *exact* ZOH step before it is used (mode 1).
+4. Else stay on the current stopping ray (the previous step's certified path, DESIGN §3
+   "No valid box"), re-certified the same way (mode 1).
+5. Else brake as hard as the torque limits allow (mode 2, reported).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from .certificate import (P_B, P_BUDGET, P_DT, P_EPS, P_KP, P_KV, P_MHARD, P_MSTOP, P_NSUB,
+                          P_OBJ, P_QMAX1, P_QMIN1, P_REFINE, P_TMAX1, P_VMAX1, certify_state)
+from .dynamics import bias, mass_matrix, solve2, zoh_step
+from .interval import add, dn, scale, up
+
+MODE_NOMINAL, MODE_RESCHEDULED, MODE_FALLBACK, MODE_BAD_INPUT = 0, 1, 2, 3
+
+
+@njit(cache=True, inline="always")
+def _clip(x, lo, hi):
+    return min(max(x, lo), hi)
+
+
+@njit(cache=True)
+def exact_check(P, q1, q2, dq1, dq2, t1, t2):
+    """Certify the exact ZOH step under torque ``t`` (already within limits): 1, 0 or −1."""
+    n1, n2, v1, v2, lo1, hi1, lo2, hi2 = zoh_step(P, q1, q2, dq1, dq2, t1, t2, P[P_DT],
+                                                  int(P[P_NSUB]))
+    mh = P[P_MHARD]
+    if (lo1 < P[P_QMIN1] + mh or hi1 > P[P_QMAX1] - mh
+            or lo2 < P[P_QMIN1 + 2] + mh or hi2 > P[P_QMAX1 + 2] - mh):
+        return -1
+    return certify_state(P, n1, n1, n2, n2, v1, v1, v2, v2)
+
+
+@njit(cache=True)
+def computed_torque(P, q1, q2, dq1, dq2, qd1, qd2, dqd1, dqd2, ddqd1, ddqd2):
+    """Nominal computed-torque law, eq 4, with the exact model (unclipped) [N·m]."""
+    kp = P[P_KP]
+    kv = P[P_KV]
+    a1 = kp * (qd1 - q1) + kv * (dqd1 - dq1) + ddqd1
+    a2 = kp * (qd2 - q2) + kv * (dqd2 - dq2) + ddqd2
+    m11, m12, m22 = mass_matrix(P, q2)
+    h1, h2 = bias(P, q1, q2, dq1, dq2)
+    return m11 * a1 + m12 * a2 + h1, m12 * a1 + m22 * a2 + h2
+
+
+@njit(cache=True)
+def certify_box(P, q1, q2, dq1, dq2, m11, m12, m22, base1, base2,
+                w1l, w1h, w2l, w2h, cq, cv):
+    """F(Q) for a box of next Euler velocities ``[w1l, w1h] × [w2l, w2h]``.
+
+    Includes the current-step torque (affine in ``w``, so its range over the box is exact)
+    and the stopping path from the enclosed next state.
+    """
+    dt = P[P_DT]
+    idt = 1.0 / dt
+    for i in range(2):
+        ma = (m11 if i == 0 else m12) * idt
+        mb = (m12 if i == 0 else m22) * idt
+        base = base1 if i == 0 else base2
+        lo = base + min(ma * w1l, ma * w1h) + min(mb * w2l, mb * w2h)
+        hi = base + max(ma * w1l, ma * w1h) + max(mb * w2l, mb * w2h)
+        tm = P[P_TMAX1 + i]
+        if lo > tm or hi < -tm:
+            return -1
+        if lo < -tm or hi > tm:
+            return 0
+    half = 0.5 * dt
+    s1 = add(dq1, dq1, w1l, w1h)
+    s2 = add(dq2, dq2, w2l, w2h)
+    x1 = scale(half, s1[0], s1[1])
+    x2 = scale(half, s2[0], s2[1])
+    y1 = add(q1, q1, x1[0], x1[1])
+    y2 = add(q2, q2, x2[0], x2[1])
+    p1 = add(y1[0], y1[1], cq[0], cq[1])
+    p2 = add(y2[0], y2[1], cq[2], cq[3])
+    u1 = add(w1l, w1h, cv[0], cv[1])
+    u2 = add(w2l, w2h, cv[2], cv[3])
+    return certify_state(P, p1[0], p1[1], p2[0], p2[1], u1[0], u1[1], u2[0], u2[1])
+
+
+@njit(cache=True)
+def contract_torque(P, m11, m12, m22, base1, base2, l1, h1, l2, h2):
+    """Shrink a box of ``w`` to the hull of its part where the step torque is within limits.
+
+    The step torque is affine in ``w`` (``τ_i = base_i + (M_i1 w1 + M_i2 w2)/δt``), so each
+    row bounds each coordinate given the other's range (a forward–backward contractor).
+    Returns ``(l1, h1, l2, h2, nonempty)``.
+    """
+    idt = 1.0 / P[P_DT]
+    for _ in range(2):
+        for i in range(2):
+            a = (m11 if i == 0 else m12) * idt
+            c = (m12 if i == 0 else m22) * idt
+            base = base1 if i == 0 else base2
+            tm = P[P_TMAX1 + i]
+            # a w1 ∈ [−tm, tm] − base − c [w2]
+            if a != 0.0:
+                rl = -tm - base - max(c * l2, c * h2)
+                rh = tm - base - min(c * l2, c * h2)
+                lo, hi = (rl / a, rh / a) if a > 0 else (rh / a, rl / a)
+                l1 = max(l1, lo - 1e-15 * abs(lo))
+                h1 = min(h1, hi + 1e-15 * abs(hi))
+            if c != 0.0:
+                rl = -tm - base - max(a * l1, a * h1)
+                rh = tm - base - min(a * l1, a * h1)
+                lo, hi = (rl / c, rh / c) if c > 0 else (rh / c, rl / c)
+                l2 = max(l2, lo - 1e-15 * abs(lo))
+                h2 = min(h2, hi + 1e-15 * abs(hi))
+            if l1 > h1 or l2 > h2:
+                return l1, h1, l2, h2, False
+    return l1, h1, l2, h2, True
+
+
+@njit(cache=True)
+def _corrections(P, q1, q2, dq1, dq2, m11, m12, m22, h1, h2, tn1, tn2):
+    """Enclosure ``[cq1, cq2] × [cv1, cv2]`` of exact-ZOH minus trapezoidal next state.
+
+    Sampled at the nominal torque and the four corners of the torque box, then inflated
+    (the difference is nearly affine in the torque; the exact re-check catches the rest).
+    """
+    dt = P[P_DT]
+    nsub = int(P[P_NSUB])
+    out = np.empty(8)
+    out[0::2] = np.inf
+    out[1::2] = -np.inf
+    for k in range(5):
+        if k == 4:
+            t1, t2 = tn1, tn2
+        else:
+            t1 = P[P_TMAX1] * (1.0 if (k & 1) else -1.0)
+            t2 = P[P_TMAX1 + 1] * (1.0 if (k & 2) else -1.0)
+        a1, a2 = solve2(m11, m12, m22, t1 - h1, t2 - h2)
+        w1 = dq1 + a1 * dt
+        w2 = dq2 + a2 * dt
+        n1, n2, v1, v2, _, _, _, _ = zoh_step(P, q1, q2, dq1, dq2, t1, t2, dt, nsub)
+        c = (n1 - (q1 + (dq1 + w1) * 0.5 * dt), n2 - (q2 + (dq2 + w2) * 0.5 * dt),
+             v1 - w1, v2 - w2)
+        for j in range(4):
+            out[2 * j] = min(out[2 * j], c[j])
+            out[2 * j + 1] = max(out[2 * j + 1], c[j])
+    for j in range(4):
+        lo = out[2 * j]
+        hi = out[2 * j + 1]
+        pad = 0.25 * (hi - lo) + 1e-12 + 1e-6 * max(abs(lo), abs(hi))
+        out[2 * j] = lo - pad
+        out[2 * j + 1] = hi + pad
+    return out[0:4], out[4:8]
+
+
+@njit(cache=True)
+def _lb(wt1, wt2, l1, h1, l2, h2):
+    e1 = _clip(wt1, l1, h1) - wt1
+    e2 = _clip(wt2, l2, h2) - wt2
+    return e1 * e1 + e2 * e2
+
+
+@njit(cache=True)
+def guard_kernel(P, q1, q2, dq1, dq2, tn1, tn2, qn1, qn2):
+    """One guard step. ``tn`` is the nominal torque [N·m] (unclipped), ``qn`` the reference
+    position at ``t + δt`` [rad] (used by the paper's objective, eq 30).
+
+    Returns ``(tau1, tau2, mode, boxes, w1, w2)``.
+    """
+    dt = P[P_DT]
+    idt = 1.0 / dt
+    tm1 = P[P_TMAX1]
+    tm2 = P[P_TMAX1 + 1]
+    m11, m12, m22 = mass_matrix(P, q2)
+    h1, h2 = bias(P, q1, q2, dq1, dq2)
+    base1 = h1 - (m11 * dq1 + m12 * dq2) * idt
+    base2 = h2 - (m12 * dq1 + m22 * dq2) * idt
+
+    tc1 = _clip(tn1, -tm1, tm1)
+    tc2 = _clip(tn2, -tm2, tm2)
+    a1, a2 = solve2(m11, m12, m22, tc1 - h1, tc2 - h2)
+    if exact_check(P, q1, q2, dq1, dq2, tc1, tc2) == 1:
+        return tc1, tc2, MODE_NOMINAL, 0, dq1 + a1 * dt, dq2 + a2 * dt
+
+    cq, cv = _corrections(P, q1, q2, dq1, dq2, m11, m12, m22, h1, h2, tc1, tc2)
+
+    # Q0: hull of the torque parallelogram (eq 13–14 done right), velocity and position limits.
+    an1, an2 = solve2(m11, m12, m22, -h1, -h2)
+    det = m11 * m22 - m12 * m12
+    i11 = m22 / det
+    i12 = -m12 / det
+    i22 = m11 / det
+    r1 = dt * (abs(i11) * tm1 + abs(i12) * tm2)
+    r2 = dt * (abs(i12) * tm1 + abs(i22) * tm2)
+    lo1 = dq1 + an1 * dt - r1
+    hi1 = dq1 + an1 * dt + r1
+    lo2 = dq2 + an2 * dt - r2
+    hi2 = dq2 + an2 * dt + r2
+    lo1 = max(lo1, -P[P_VMAX1] - cv[0])
+    hi1 = min(hi1, P[P_VMAX1] - cv[1])
+    lo2 = max(lo2, -P[P_VMAX1 + 1] - cv[2])
+    hi2 = min(hi2, P[P_VMAX1 + 1] - cv[3])
+    # Position (eq 32) and stopping target: a joint may end past its stopping target only
+    # while it moves away from it, so each coordinate gets one bound per side.
+    mh = P[P_MHARD]
+    ms = mh + P[P_MSTOP]
+    for i in range(2):
+        qi = q1 if i == 0 else q2
+        vi = dq1 if i == 0 else dq2
+        top = 2.0 * (P[P_QMAX1 + 2 * i] - ms - qi - cq[2 * i + 1]) * idt - vi
+        top = max(top - 1e-12 * (1.0 + abs(top)), -cv[2 * i + 1])
+        top = min(top, 2.0 * (P[P_QMAX1 + 2 * i] - mh - qi - cq[2 * i + 1]) * idt - vi)
+        bot = 2.0 * (P[P_QMIN1 + 2 * i] + ms - qi - cq[2 * i]) * idt - vi
+        bot = min(bot + 1e-12 * (1.0 + abs(bot)), -cv[2 * i])
+        bot = max(bot, 2.0 * (P[P_QMIN1 + 2 * i] + mh - qi - cq[2 * i]) * idt - vi)
+        if i == 0:
+            lo1 = max(lo1, bot)
+            hi1 = min(hi1, top)
+        else:
+            lo2 = max(lo2, bot)
+            hi2 = min(hi2, top)
+    nonempty = False
+    if lo1 <= hi1 and lo2 <= hi2:
+        lo1, hi1, lo2, hi2, nonempty = contract_torque(P, m11, m12, m22, base1, base2,
+                                                       lo1, hi1, lo2, hi2)
+
+    if P[P_OBJ] == 0.0:
+        e1, e2 = solve2(m11, m12, m22, tn1 - h1, tn2 - h2)
+        wt1 = dq1 + dt * e1
+        wt2 = dq2 + dt * e2
+    else:
+        # eq 30: the next trapezoidal position closest to the reference at t + δt.
+        wt1 = 2.0 * (qn1 - q1) * idt - dq1
+        wt2 = 2.0 * (qn2 - q2) * idt - dq2
+
+    boxes = 0
+    found = False
+    b1 = 0.0
+    b2 = 0.0
+    if nonempty:
+        budget = int(P[P_BUDGET])
+        cap = 2 * budget + 2
+        L1 = np.empty(cap)
+        H1 = np.empty(cap)
+        L2 = np.empty(cap)
+        H2 = np.empty(cap)
+        LB = np.empty(cap)
+        L1[0], H1[0], L2[0], H2[0] = lo1, hi1, lo2, hi2
+        LB[0] = _lb(wt1, wt2, lo1, hi1, lo2, hi2)
+        n = 1
+        eps = P[P_EPS]
+        while n > 0 and boxes < budget:
+            k = 0
+            for j in range(1, n):
+                if LB[j] < LB[k]:
+                    k = j
+            l1, u1, l2, u2 = L1[k], H1[k], L2[k], H2[k]
+            n -= 1
+            L1[k], H1[k], L2[k], H2[k], LB[k] = L1[n], H1[n], L2[n], H2[n], LB[n]
+            boxes += 1
+            f = certify_box(P, q1, q2, dq1, dq2, m11, m12, m22, base1, base2,
+                            l1, u1, l2, u2, cq, cv)
+            if f == 1:
+                found = True
+                b1 = _clip(wt1, l1, u1)
+                b2 = _clip(wt2, l2, u2)
+                break
+            if f == -1:
+                continue
+            if max(u1 - l1, u2 - l2) < eps:
+                continue
+            for half in range(2):
+                if u1 - l1 >= u2 - l2:
+                    m = 0.5 * (l1 + u1)
+                    c1l, c1h, c2l, c2h = (l1, m, l2, u2) if half == 0 else (m, u1, l2, u2)
+                else:
+                    m = 0.5 * (l2 + u2)
+                    c1l, c1h, c2l, c2h = (l1, u1, l2, m) if half == 0 else (l1, u1, m, u2)
+                c1l, c1h, c2l, c2h, ok = contract_torque(P, m11, m12, m22, base1, base2,
+                                                         c1l, c1h, c2l, c2h)
+                if ok:
+                    L1[n], H1[n], L2[n], H2[n] = c1l, c1h, c2l, c2h
+                    LB[n] = _lb(wt1, wt2, c1l, c1h, c2l, c2h)
+                    n += 1
+
+    if found:
+        # Push the chosen point toward the (Q0-clipped) target: the certified set is
+        # explored at ε by boxes, but a point certificate is cheap.
+        g1 = _clip(wt1, lo1, hi1)
+        g2 = _clip(wt2, lo2, hi2)
+        r1_ = b1
+        r2_ = b2
+        if g1 != b1 or g2 != b2:
+            tlo = 0.0
+            thi = 1.0
+            for it in range(int(P[P_REFINE])):
+                t = 1.0 if it == 0 else 0.5 * (tlo + thi)
+                c1 = b1 + t * (g1 - b1)
+                c2 = b2 + t * (g2 - b2)
+                boxes += 1
+                if certify_box(P, q1, q2, dq1, dq2, m11, m12, m22, base1, base2,
+                               c1, c1, c2, c2, cq, cv) == 1:
+                    tlo = t
+                    r1_, r2_ = c1, c2
+                    if t == 1.0:
+                        break
+                else:
+                    thi = t
+        for attempt in range(2):
+            c1 = r1_ if attempt == 0 else b1
+            c2 = r2_ if attempt == 0 else b2
+            t1 = _clip(base1 + (m11 * c1 + m12 * c2) * idt, -tm1, tm1)
+            t2 = _clip(base2 + (m12 * c1 + m22 * c2) * idt, -tm2, tm2)
+            if exact_check(P, q1, q2, dq1, dq2, t1, t2) == 1:
+                return t1, t2, MODE_RESCHEDULED, boxes, c1, c2
+            if r1_ == b1 and r2_ == b2:
+                break
+
+    # Stay on the current stopping ray: the rest of the stop is a sub-path of a path
+    # certified at the previous step, so usually only the step torque changes. A joint
+    # already inside the stopping buffer (model error, noise) is rescued toward the hard
+    # limit instead, with the buffer relaxed for this check only.
+    w = np.zeros(2)
+    in_buffer = False
+    for i in range(2):
+        q = q1 if i == 0 else q2
+        v = dq1 if i == 0 else dq2
+        cqm = 0.5 * (cq[2 * i] + cq[2 * i + 1])
+        cvm = 0.5 * (cv[2 * i] + cv[2 * i + 1])
+        e = 0.0
+        if v > 0.0:
+            e = P[P_QMAX1 + 2 * i] - ms - q
+            if e <= 0.0:
+                in_buffer = True
+                e = P[P_QMAX1 + 2 * i] - mh - q
+        elif v < 0.0:
+            e = q - P[P_QMIN1 + 2 * i] - ms
+            if e <= 0.0:
+                in_buffer = True
+                e = q - P[P_QMIN1 + 2 * i] - mh
+        if e > 0.0:
+            lam = abs(v) / e
+            s = 1.0 if v > 0.0 else -1.0
+            # Solve v' = λ e' with e' = e − σ (v + w) δt/2 − σ c_q and v' = w + c_v.
+            w[i] = (s * lam * (e - s * v * 0.5 * dt - s * cqm) - cvm) / (1.0 + lam * 0.5 * dt)
+        else:
+            w[i] = -cvm
+    t1 = _clip(base1 + (m11 * w[0] + m12 * w[1]) * idt, -tm1, tm1)
+    t2 = _clip(base2 + (m12 * w[0] + m22 * w[1]) * idt, -tm2, tm2)
+    Pr = P
+    if in_buffer:
+        Pr = P.copy()
+        Pr[P_MSTOP] = 0.0
+    if exact_check(Pr, q1, q2, dq1, dq2, t1, t2) == 1:
+        return t1, t2, MODE_RESCHEDULED, boxes, w[0], w[1]
+
+    # Fallback: brake toward rest as hard as the limits allow.
+    t1 = _clip(base1, -tm1, tm1)
+    t2 = _clip(base2, -tm2, tm2)
+    return t1, t2, MODE_FALLBACK, boxes, 0.0, 0.0
+
+
+@njit(cache=True)
+def brake_torque(P, q1, q2, dq1, dq2):
+    """Torque bringing the arm toward rest in one step, clipped to the limits [N·m]."""
+    m11, m12, m22 = mass_matrix(P, q2)
+    h1, h2 = bias(P, q1, q2, dq1, dq2)
+    idt = 1.0 / P[P_DT]
+    t1 = h1 - (m11 * dq1 + m12 * dq2) * idt
+    t2 = h2 - (m12 * dq1 + m22 * dq2) * idt
+    return _clip(t1, -P[P_TMAX1], P[P_TMAX1]), _clip(t2, -P[P_TMAX1 + 1], P[P_TMAX1 + 1])

@@ -1,0 +1,158 @@
+"""Pure-Python simulator: the true plant under zero-order-hold torque, and a runner.
+
+The plant integrates the continuous dynamics of DESIGN §1 with RK4 sub-steps of at most
+``max_substep`` seconds, clipping torques to its actuator limits. The runner steps
+reference → controller → plant (Gauss–Seidel, no delay) and records a :class:`Trace`.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .dynamics import forward_kinematics, zoh_step
+from .guard import Reference, State
+from .metrics import Metrics, compute_metrics
+from .params import ArmParams, Limits
+
+__all__ = ["Plant", "Trace", "simulate", "plant_substeps"]
+
+
+def plant_substeps(dt: float, max_substep: float = 1e-4) -> int:
+    """RK4 sub-steps per communication step of the plant."""
+    return max(1, math.ceil(dt / max_substep - 1e-9))
+
+
+class Plant:
+    """The two-link arm as the world sees it: true parameters, actuator clipping.
+
+    Parameters
+    ----------
+    arm : ArmParams
+        True arm parameters.
+    limits : Limits
+        Actuator torque limits (clipping) and the joint limits violations are measured to.
+    q0, dq0 : array_like, shape (2,)
+        Initial state [rad], [rad/s].
+    """
+
+    def __init__(self, arm: ArmParams, limits: Limits, q0, dq0, max_substep: float = 1e-4):
+        self.arm = arm
+        self.limits = limits
+        self.m = arm.model_vector()
+        self.max_substep = max_substep
+        self.q = np.array(q0, float)
+        self.dq = np.array(dq0, float)
+        self.tau_max = np.array(limits.tau_max)
+
+    def violation(self, lo1, hi1, lo2, hi2) -> float:
+        """Largest distance beyond a joint limit of position ranges [rad] (≥ 0)."""
+        L = self.limits
+        return max(0.0, L.q_min[0] - lo1, hi1 - L.q_max[0], L.q_min[1] - lo2, hi2 - L.q_max[1])
+
+    def step(self, tau, dt: float) -> float:
+        """Hold ``tau`` (clipped) for ``dt``; returns the step's largest limit violation [rad]."""
+        t = np.clip(np.asarray(tau, float), -self.tau_max, self.tau_max)
+        q1, q2, v1, v2, lo1, hi1, lo2, hi2 = zoh_step(
+            self.m, self.q[0], self.q[1], self.dq[0], self.dq[1], t[0], t[1], dt,
+            plant_substeps(dt, self.max_substep))
+        self.q = np.array([q1, q2])
+        self.dq = np.array([v1, v2])
+        return self.violation(lo1, hi1, lo2, hi2)
+
+    def tip(self):
+        return forward_kinematics(self.arm.l1, self.arm.l2, self.q[0], self.q[1])
+
+
+@dataclass(frozen=True)
+class Trace:
+    """A recorded run; row k is the state at ``t[k]`` and the torque held over the next step.
+
+    Arrays: ``t`` (N,) [s]; ``q, dq, q_ref, dq_ref`` (N, 2); ``tau, tau_raw`` (N, 2) [N·m]
+    (NaN in the last row); ``mode, boxes`` (N,) (−1/0 in the last row); ``xy`` (N, 2) [m];
+    ``violation`` (N,) [rad]; ``step_us`` (N−1,) controller time per step [µs].
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    dq: np.ndarray
+    q_ref: np.ndarray
+    dq_ref: np.ndarray
+    tau: np.ndarray
+    tau_raw: np.ndarray
+    mode: np.ndarray
+    boxes: np.ndarray
+    xy: np.ndarray
+    violation: np.ndarray
+    step_us: np.ndarray
+    limits: Limits = field(repr=False, default=None)
+
+    def metrics(self) -> Metrics:
+        L = self.limits
+        return compute_metrics(self.t, self.q, self.q_ref, self.tau, self.tau_raw, self.mode,
+                               self.step_us, self.violation, L.q_min, L.q_max, L.tau_max)
+
+    COLUMNS = ("t", "q1", "q2", "dq1", "dq2", "q1_ref", "q2_ref", "dq1_ref", "dq2_ref",
+               "tau1", "tau2", "tau1_raw", "tau2_raw", "mode", "boxes", "x", "y", "violation")
+
+    def table(self) -> np.ndarray:
+        return np.column_stack([self.t, self.q, self.dq, self.q_ref, self.dq_ref, self.tau,
+                                self.tau_raw, self.mode, self.boxes, self.xy, self.violation])
+
+    def to_csv(self, path) -> None:
+        np.savetxt(path, self.table(), delimiter=",", header=",".join(self.COLUMNS),
+                   comments="", fmt="%.17g")
+
+
+def simulate(controller, plant: Plant, reference, dt: float, t_end: float,
+             noise_std: float = 0.0, seed: int = 0, progress=None) -> Trace:
+    """Run ``controller`` on ``plant`` following ``reference`` (Gauss–Seidel, no delay).
+
+    ``controller`` is anything with ``step(State, Reference) -> Command``; ``reference`` a
+    callable ``t -> (q, dq, ddq)``. ``noise_std`` [rad, rad/s] adds seeded Gaussian
+    measurement noise to what the controller sees (never to the plant).
+    """
+    n = int(round(t_end / dt))
+    rng = np.random.default_rng(seed)
+    rows_t = np.arange(n + 1) * dt
+    Q = np.empty((n + 1, 2))
+    DQ = np.empty((n + 1, 2))
+    QR = np.empty((n + 1, 2))
+    DQR = np.empty((n + 1, 2))
+    TAU = np.full((n + 1, 2), np.nan)
+    RAW = np.full((n + 1, 2), np.nan)
+    MODE = np.full(n + 1, -1, dtype=np.int64)
+    BOX = np.zeros(n + 1, dtype=np.int64)
+    XY = np.empty((n + 1, 2))
+    VIO = np.zeros(n + 1)
+    US = np.empty(n)
+    VIO[0] = plant.violation(plant.q[0], plant.q[0], plant.q[1], plant.q[1])
+    ref_now = reference(0.0)
+    for k in range(n + 1):
+        t = rows_t[k]
+        Q[k], DQ[k] = plant.q, plant.dq
+        QR[k], DQR[k] = ref_now[0], ref_now[1]
+        XY[k] = plant.tip()
+        if k == n:
+            break
+        ref_next = reference(t + dt)
+        q_meas, dq_meas = plant.q, plant.dq
+        if noise_std > 0:
+            q_meas = q_meas + rng.normal(0, noise_std, 2)
+            dq_meas = dq_meas + rng.normal(0, noise_std, 2)
+        st = State(q_meas, dq_meas)
+        rf = Reference(ref_now[0], ref_now[1], ref_now[2], q_next=ref_next[0])
+        t0 = time.perf_counter_ns()
+        cmd = controller.step(st, rf)
+        US[k] = (time.perf_counter_ns() - t0) * 1e-3
+        TAU[k] = cmd.tau
+        RAW[k] = cmd.tau if cmd.tau_raw is None else cmd.tau_raw
+        MODE[k] = int(cmd.mode)
+        BOX[k] = cmd.boxes
+        VIO[k + 1] = plant.step(cmd.tau, dt)
+        ref_now = ref_next
+        if progress is not None:
+            progress(k)
+    return Trace(rows_t, Q, DQ, QR, DQR, TAU, RAW, MODE, BOX, XY, VIO, US, plant.limits)
