@@ -196,7 +196,17 @@ def certify_state(P, q1l, q1h, q2l, q2h, v1l, v1h, v2l, v2h):
     t1max = P[P_TMAX1]
     t2max = P[P_TMAX2]
     depth_max = int(P[P_DEPTH])
-    # Depth-first bisection of the master's ρ ∈ [0, 1].
+    # The path starts at ρ = 1 for every point of the box: if the torque there is out of
+    # range everywhere, no point is valid. This is where infeasibility is provable, since
+    # every cell reaching ρ = 0 contains the holding torque (DESIGN §3a).
+    p1l, p1h, w1l, w1h, a1l, a1h = _cell_state(u1, d1, q1l, q1h, 1.0, 1.0)
+    p2l, p2h, w2l, w2h, a2l, a2h = _cell_state(u2, d2, q2l, q2h, 1.0, 1.0)
+    t1l, t1h, t2l, t2h = path_torque(P, p1l, p1h, w1l, w1h, a1l, a1h,
+                                     p2l, p2h, w2l, w2h, a2l, a2h)
+    if t1l > t1max or t1h < -t1max or t2l > t2max or t2h < -t2max:
+        return -1
+    # Depth-first bisection of the master's ρ ∈ [0, 1], the high-ρ half first: the torque
+    # is largest near the start of the stop, so undecided boxes are found early.
     st_lo = np.empty(depth_max + 2)
     st_hi = np.empty(depth_max + 2)
     st_d = np.empty(depth_max + 2, dtype=np.int64)
@@ -204,7 +214,6 @@ def certify_state(P, q1l, q1h, q2l, q2h, v1l, v1h, v2l, v2h):
     st_hi[0] = 1.0
     st_d[0] = 0
     n = 1
-    result = 1
     while n > 0:
         n -= 1
         ra = st_lo[n]
@@ -223,8 +232,8 @@ def certify_state(P, q1l, q1h, q2l, q2h, v1l, v1h, v2l, v2h):
             return -1
         if t1l < -t1max or t1h > t1max or t2l < -t2max or t2h > t2max:
             if dep >= depth_max:
-                result = 0
-                continue
+                # Undecided: stop here (a later −1 would only prune, and costs time).
+                return 0
             mid = 0.5 * (ra + rb)
             st_lo[n] = ra
             st_hi[n] = mid
@@ -233,4 +242,4 @@ def certify_state(P, q1l, q1h, q2l, q2h, v1l, v1h, v2l, v2h):
             st_hi[n + 1] = rb
             st_d[n + 1] = dep + 1
             n += 2
-    return result
+    return 1

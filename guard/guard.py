@@ -10,7 +10,7 @@ import numpy as np
 from . import certificate as C
 from .dynamics import zoh_step
 from .params import ArmParams, GuardParams, Limits
-from .search import computed_torque, guard_kernel
+from .search import computed_torque, guard_kernel, guard_step
 
 __all__ = ["Mode", "State", "Reference", "Command", "IntervalGuard", "default_margins",
            "max_acceleration", "validate_inputs"]
@@ -169,14 +169,17 @@ class IntervalGuard:
     def reset(self) -> None:
         """Forget the torque history (delay compensation)."""
         self._pending = [(0.0, 0.0)] * self.params.delay_steps
+        self._r = np.zeros(8)
 
     def warmup(self) -> None:
         """Compile (or load from cache) the numba kernels; no state is changed."""
         q = np.array(self.limits.q_min) * 0.5 + np.array(self.limits.q_max) * 0.5
-        guard_kernel(self.P, q[0], q[1], 0.0, 0.0, 0.0, 0.0, q[0], q[1])
-        guard_kernel(self.P, self.limits.q_max[0] - 1e-3, q[1], 0.5, 0.0, 1e3, 0.0, 4.0, q[1])
+        r = np.array([q[0], q[1], 0.0, 0.0, 0.0, 0.0, q[0], q[1]])
+        guard_step(self.P, q[0], q[1], 0.0, 0.0, r, 0.0, 0.0, False, 0.0)
+        guard_step(self.P, self.limits.q_max[0] - 1e-3, q[1], 0.5, 0.0, r, 1e3, 0.0, True, 0.0)
         from .search import brake_torque
         brake_torque(self.P, q[0], q[1], 0.0, 0.0)
+        zoh_step(self.P, q[0], q[1], 0.0, 0.0, 0.0, 0.0, self.dt, 2)
 
     def nominal(self, q, dq, ref: Reference) -> tuple[float, float]:
         """Computed-torque law (eq 4) on the guard's model [N·m]."""
@@ -185,49 +188,40 @@ class IntervalGuard:
 
     def step(self, state: State, ref: Reference) -> Command:
         """Torque to hold over ``[t, t + δt]`` given the state and reference at ``t``."""
-        q = (float(state.q[0]), float(state.q[1]))
-        dq = (float(state.dq[0]), float(state.dq[1]))
-        bad = validate_inputs(q, dq, self.limits)
-        if not bad and ref.tau_nom is None:
-            rv = [*ref.q, *ref.dq, *ref.ddq]
-            if not all(math.isfinite(float(v)) for v in rv):
-                bad = "non-finite reference"
+        q1, q2 = float(state.q[0]), float(state.q[1])
+        v1, v2 = float(state.dq[0]), float(state.dq[1])
+        r = self._r
+        r[0:2] = ref.q
+        r[2:4] = ref.dq
+        r[4:6] = ref.ddq
+        if ref.q_next is None:
+            r[6:8] = r[0:2] + self.dt * r[2:4] + 0.5 * self.dt ** 2 * r[4:6]
+        else:
+            r[6:8] = ref.q_next
+        use_tn = ref.tau_nom is not None
+        tn1 = tn2 = 0.0
+        if use_tn:
+            tn1, tn2 = float(ref.tau_nom[0]), float(ref.tau_nom[1])
+        bad = validate_inputs((q1, q2), (v1, v2), self.limits)
+        if not bad and not (math.isfinite(tn1) and math.isfinite(tn2)
+                            and all(map(math.isfinite, r))):
+            bad = "non-finite reference or nominal torque"
         if bad:
-            return self._safe_output(q, dq, bad)
-        P = self.P
-        dt = self.dt
-        # Within tolerance of a limit the measurement is clamped to what the guard keeps.
-        L, mh = self.limits, self.margin
-        q = (min(max(q[0], L.q_min[0] + mh), L.q_max[0] - mh),
-             min(max(q[1], L.q_min[1] + mh), L.q_max[1] - mh))
-        dq = (min(max(dq[0], -L.v_max[0]), L.v_max[0]), min(max(dq[1], -L.v_max[1]), L.v_max[1]))
+            return self._safe_output((q1, q2), (v1, v2), bad)
         shift = 0.0
-        for t1, t2 in self._pending:
-            # Torques already committed by a delaying master act before ours does.
-            q0, q1_, v0, v1, *_ = zoh_step(P, q[0], q[1], dq[0], dq[1], t1, t2, dt, int(P[C.P_NSUB]))
-            q, dq = (q0, q1_), (v0, v1)
-            shift += dt
-        if ref.tau_nom is not None:
-            tn = (float(ref.tau_nom[0]), float(ref.tau_nom[1]))
-            if not all(math.isfinite(v) for v in tn):
-                return self._safe_output(q, dq, "non-finite nominal torque")
-            rq = ref.q
-        else:
-            rq, rdq, rddq = _shift(ref, shift)
-            tn = computed_torque(P, q[0], q[1], dq[0], dq[1], rq[0], rq[1], rdq[0], rdq[1],
-                                 rddq[0], rddq[1])
-            rq = rq
-        if ref.q_next is not None and shift == 0.0:
-            qn = (float(ref.q_next[0]), float(ref.q_next[1]))
-        else:
-            rn = _shift(ref, shift + dt)[0]
-            qn = (rn[0], rn[1])
-        t1, t2, mode, boxes, _, _ = guard_kernel(P, q[0], q[1], dq[0], dq[1], tn[0], tn[1],
-                                                 qn[0], qn[1])
+        if self._pending:
+            P = self.P
+            for t1, t2 in self._pending:
+                # Torques already committed by a delaying master act before ours does.
+                q1, q2, v1, v2, *_ = zoh_step(P, q1, q2, v1, v2, t1, t2, self.dt,
+                                              int(P[C.P_NSUB]))
+                shift += self.dt
+        t1, t2, mode, boxes, w1, w2 = guard_step(self.P, q1, q2, v1, v2, r, tn1, tn2,
+                                                 use_tn, shift)
         if self._pending:
             self._pending = self._pending[1:] + [(t1, t2)]
-        return Command(np.array([t1, t2]), Mode(mode), int(boxes),
-                       np.array([t1, t2]) if mode else np.array(tn))
+        tau = np.array((t1, t2))
+        return Command(tau, _MODES[mode], boxes, tau if mode else np.array((w1, w2)))
 
     def _safe_output(self, q, dq, why: str) -> Command:
         """Mode 3: brake toward rest if the state is finite, else zero torque."""
@@ -240,6 +234,9 @@ class IntervalGuard:
         if self._pending:
             self._pending = self._pending[1:] + [(float(tau[0]), float(tau[1]))]
         return Command(tau, Mode.BAD_INPUT, 0, tau.copy(), why)
+
+
+_MODES = tuple(Mode)
 
 
 def _shift(ref: Reference, s: float):

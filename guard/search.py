@@ -172,6 +172,46 @@ def _lb(wt1, wt2, l1, h1, l2, h2):
 
 
 @njit(cache=True)
+def ray_candidate(P, q1, q2, dq1, dq2, cq, cv):
+    """Next velocity keeping each joint on its current stopping ray (DESIGN §3).
+
+    The trapezoidal next state lands on the same phase-plane ray, so the rest of the stop
+    is a sub-path of the one certified at the previous step. A joint already inside the
+    stopping buffer (model error, noise) is aimed at the hard limit instead.
+    Returns ``(w1, w2, in_buffer)``.
+    """
+    dt = P[P_DT]
+    mh = P[P_MHARD]
+    ms = mh + P[P_MSTOP]
+    w = np.zeros(2)
+    in_buffer = False
+    for i in range(2):
+        q = q1 if i == 0 else q2
+        v = dq1 if i == 0 else dq2
+        cqm = 0.5 * (cq[2 * i] + cq[2 * i + 1])
+        cvm = 0.5 * (cv[2 * i] + cv[2 * i + 1])
+        e = 0.0
+        if v > 0.0:
+            e = P[P_QMAX1 + 2 * i] - ms - q
+            if e <= 0.0:
+                in_buffer = True
+                e = P[P_QMAX1 + 2 * i] - mh - q
+        elif v < 0.0:
+            e = q - P[P_QMIN1 + 2 * i] - ms
+            if e <= 0.0:
+                in_buffer = True
+                e = q - P[P_QMIN1 + 2 * i] - mh
+        if e > 0.0:
+            lam = abs(v) / e
+            s = 1.0 if v > 0.0 else -1.0
+            # Solve v' = λ e' with e' = e − σ (v + w) δt/2 − σ c_q and v' = w + c_v.
+            w[i] = (s * lam * (e - s * v * 0.5 * dt - s * cqm) - cvm) / (1.0 + lam * 0.5 * dt)
+        else:
+            w[i] = -cvm
+    return w[0], w[1], in_buffer
+
+
+@njit(cache=True)
 def guard_kernel(P, q1, q2, dq1, dq2, tn1, tn2, qn1, qn2):
     """One guard step. ``tn`` is the nominal torque [N·m] (unclipped), ``qn`` the reference
     position at ``t + δt`` [rad] (used by the paper's objective, eq 30).
@@ -244,10 +284,33 @@ def guard_kernel(P, q1, q2, dq1, dq2, tn1, tn2, qn1, qn2):
         wt1 = 2.0 * (qn1 - q1) * idt - dq1
         wt2 = 2.0 * (qn2 - q2) * idt - dq2
 
+    # Soft approach: never aim faster toward a stopping target than κ·e. With the step
+    # e' = e − (v + w)δt/2 and w = κ e, the distance obeys e₊ = (1 − c) e − c e₋ with
+    # c = κδt/2, whose roots are real and positive for c < 3 − 2√2: the joint settles onto
+    # its target monotonically instead of alternating ±v every step (the trapezoidal
+    # step's Nyquist mode, which eq 30 alone excites at a limit).
+    kap = 0.3 * idt
+    e_up1 = P[P_QMAX1] - ms - q1
+    e_dn1 = q1 - P[P_QMIN1] - ms
+    e_up2 = P[P_QMAX1 + 2] - ms - q2
+    e_dn2 = q2 - P[P_QMIN1 + 2] - ms
+    wt1 = max(min(wt1, kap * e_up1), -kap * e_dn1)
+    wt2 = max(min(wt2, kap * e_up2), -kap * e_dn2)
+
     boxes = 0
     found = False
     b1 = 0.0
     b2 = 0.0
+    best = np.inf
+    yr1, yr2, in_buffer = ray_candidate(P, q1, q2, dq1, dq2, cq, cv)
+    if nonempty and not in_buffer:
+        # The ray point seeds the incumbent: the search then only has to beat it.
+        boxes += 1
+        if certify_box(P, q1, q2, dq1, dq2, m11, m12, m22, base1, base2,
+                       yr1, yr1, yr2, yr2, cq, cv) == 1:
+            found = True
+            b1, b2 = yr1, yr2
+            best = (yr1 - wt1) ** 2 + (yr2 - wt2) ** 2
     if nonempty:
         budget = int(P[P_BUDGET])
         cap = 2 * budget + 2
@@ -265,18 +328,31 @@ def guard_kernel(P, q1, q2, dq1, dq2, tn1, tn2, qn1, qn2):
             for j in range(1, n):
                 if LB[j] < LB[k]:
                     k = j
+            lbk = LB[k]
+            # No box left can beat the incumbent by more than ε (in velocity distance).
+            if found and lbk >= (math.sqrt(best) - eps) ** 2:
+                break
             l1, u1, l2, u2 = L1[k], H1[k], L2[k], H2[k]
             n -= 1
             L1[k], H1[k], L2[k], H2[k], LB[k] = L1[n], H1[n], L2[n], H2[n], LB[n]
             boxes += 1
             f = certify_box(P, q1, q2, dq1, dq2, m11, m12, m22, base1, base2,
                             l1, u1, l2, u2, cq, cv)
-            if f == 1:
-                found = True
-                b1 = _clip(wt1, l1, u1)
-                b2 = _clip(wt2, l2, u2)
-                break
+            c1 = _clip(wt1, l1, u1)
+            c2 = _clip(wt2, l2, u2)
             if f == -1:
+                continue
+            if f == 0 and (l1 < u1 or l2 < u2):
+                # The box's best point is the most it can offer: certify that point alone.
+                boxes += 1
+                if certify_box(P, q1, q2, dq1, dq2, m11, m12, m22, base1, base2,
+                               c1, c1, c2, c2, cq, cv) == 1:
+                    f = 1
+            if f == 1:
+                if lbk < best:
+                    best = lbk
+                    b1, b2 = c1, c2
+                    found = True
                 continue
             if max(u1 - l1, u2 - l2) < eps:
                 continue
@@ -295,28 +371,37 @@ def guard_kernel(P, q1, q2, dq1, dq2, tn1, tn2, qn1, qn2):
                     n += 1
 
     if found:
-        # Push the chosen point toward the (Q0-clipped) target: the certified set is
-        # explored at ε by boxes, but a point certificate is cheap.
+        # Push each coordinate toward its (Q0-clipped) target by point bisection: boxes
+        # explore the certified set at ε, but a point certificate is cheap and exact in w,
+        # and a deterministic end point keeps the torque from jittering step to step.
         g1 = _clip(wt1, lo1, hi1)
         g2 = _clip(wt2, lo2, hi2)
         r1_ = b1
         r2_ = b2
-        if g1 != b1 or g2 != b2:
-            tlo = 0.0
-            thi = 1.0
-            for it in range(int(P[P_REFINE])):
-                t = 1.0 if it == 0 else 0.5 * (tlo + thi)
-                c1 = b1 + t * (g1 - b1)
-                c2 = b2 + t * (g2 - b2)
-                boxes += 1
-                if certify_box(P, q1, q2, dq1, dq2, m11, m12, m22, base1, base2,
-                               c1, c1, c2, c2, cq, cv) == 1:
-                    tlo = t
-                    r1_, r2_ = c1, c2
-                    if t == 1.0:
-                        break
+        for sweep in range(2):
+            for i in range(2):
+                cur = r1_ if i == 0 else r2_
+                goal = g1 if i == 0 else g2
+                if cur == goal:
+                    continue
+                tlo = cur
+                thi = goal
+                for it in range(int(P[P_REFINE])):
+                    c = goal if it == 0 else 0.5 * (tlo + thi)
+                    c1 = c if i == 0 else r1_
+                    c2 = c if i == 1 else r2_
+                    boxes += 1
+                    if certify_box(P, q1, q2, dq1, dq2, m11, m12, m22, base1, base2,
+                                   c1, c1, c2, c2, cq, cv) == 1:
+                        tlo = c
+                        if it == 0:
+                            break
+                    else:
+                        thi = c
+                if i == 0:
+                    r1_ = tlo
                 else:
-                    thi = t
+                    r2_ = tlo
         for attempt in range(2):
             c1 = r1_ if attempt == 0 else b1
             c2 = r2_ if attempt == 0 else b2
@@ -327,43 +412,15 @@ def guard_kernel(P, q1, q2, dq1, dq2, tn1, tn2, qn1, qn2):
             if r1_ == b1 and r2_ == b2:
                 break
 
-    # Stay on the current stopping ray: the rest of the stop is a sub-path of a path
-    # certified at the previous step, so usually only the step torque changes. A joint
-    # already inside the stopping buffer (model error, noise) is rescued toward the hard
-    # limit instead, with the buffer relaxed for this check only.
-    w = np.zeros(2)
-    in_buffer = False
-    for i in range(2):
-        q = q1 if i == 0 else q2
-        v = dq1 if i == 0 else dq2
-        cqm = 0.5 * (cq[2 * i] + cq[2 * i + 1])
-        cvm = 0.5 * (cv[2 * i] + cv[2 * i + 1])
-        e = 0.0
-        if v > 0.0:
-            e = P[P_QMAX1 + 2 * i] - ms - q
-            if e <= 0.0:
-                in_buffer = True
-                e = P[P_QMAX1 + 2 * i] - mh - q
-        elif v < 0.0:
-            e = q - P[P_QMIN1 + 2 * i] - ms
-            if e <= 0.0:
-                in_buffer = True
-                e = q - P[P_QMIN1 + 2 * i] - mh
-        if e > 0.0:
-            lam = abs(v) / e
-            s = 1.0 if v > 0.0 else -1.0
-            # Solve v' = λ e' with e' = e − σ (v + w) δt/2 − σ c_q and v' = w + c_v.
-            w[i] = (s * lam * (e - s * v * 0.5 * dt - s * cqm) - cvm) / (1.0 + lam * 0.5 * dt)
-        else:
-            w[i] = -cvm
-    t1 = _clip(base1 + (m11 * w[0] + m12 * w[1]) * idt, -tm1, tm1)
-    t2 = _clip(base2 + (m12 * w[0] + m22 * w[1]) * idt, -tm2, tm2)
+    # Stay on the current stopping ray (certified at the previous step).
+    t1 = _clip(base1 + (m11 * yr1 + m12 * yr2) * idt, -tm1, tm1)
+    t2 = _clip(base2 + (m12 * yr1 + m22 * yr2) * idt, -tm2, tm2)
     Pr = P
     if in_buffer:
         Pr = P.copy()
         Pr[P_MSTOP] = 0.0
     if exact_check(Pr, q1, q2, dq1, dq2, t1, t2) == 1:
-        return t1, t2, MODE_RESCHEDULED, boxes, w[0], w[1]
+        return t1, t2, MODE_RESCHEDULED, boxes, yr1, yr2
 
     # Fallback: brake toward rest as hard as the limits allow.
     t1 = _clip(base1, -tm1, tm1)
@@ -380,3 +437,35 @@ def brake_torque(P, q1, q2, dq1, dq2):
     t1 = h1 - (m11 * dq1 + m12 * dq2) * idt
     t2 = h2 - (m12 * dq1 + m22 * dq2) * idt
     return _clip(t1, -P[P_TMAX1], P[P_TMAX1]), _clip(t2, -P[P_TMAX1 + 1], P[P_TMAX1 + 1])
+
+
+@njit(cache=True)
+def guard_step(P, q1, q2, dq1, dq2, r, tn1, tn2, use_tn, shift):
+    """Clamp the measurement, form the nominal torque, run :func:`guard_kernel`.
+
+    ``r`` holds the reference at t: ``[q1, q2, dq1, dq2, ddq1, ddq2, q1_next, q2_next]``;
+    ``shift`` [s] extrapolates it when the state was predicted ahead (actuation delay).
+    Returns ``(tau1, tau2, mode, boxes, tau1_raw, tau2_raw)``.
+    """
+    mh = P[P_MHARD]
+    q1 = _clip(q1, P[P_QMIN1] + mh, P[P_QMAX1] - mh)
+    q2 = _clip(q2, P[P_QMIN1 + 2] + mh, P[P_QMAX1 + 2] - mh)
+    dq1 = _clip(dq1, -P[P_VMAX1], P[P_VMAX1])
+    dq2 = _clip(dq2, -P[P_VMAX1 + 1], P[P_VMAX1 + 1])
+    s = shift
+    dt = P[P_DT]
+    if s == 0.0:
+        qn1, qn2 = r[6], r[7]
+    else:
+        sn = s + dt
+        qn1 = r[0] + r[2] * sn + 0.5 * r[4] * sn * sn
+        qn2 = r[1] + r[3] * sn + 0.5 * r[5] * sn * sn
+    if not use_tn:
+        tn1, tn2 = computed_torque(P, q1, q2, dq1, dq2,
+                                   r[0] + r[2] * s + 0.5 * r[4] * s * s,
+                                   r[1] + r[3] * s + 0.5 * r[5] * s * s,
+                                   r[2] + r[4] * s, r[3] + r[5] * s, r[4], r[5])
+    t1, t2, mode, boxes, _, _ = guard_kernel(P, q1, q2, dq1, dq2, tn1, tn2, qn1, qn2)
+    if mode == MODE_NOMINAL:
+        return t1, t2, mode, boxes, tn1, tn2
+    return t1, t2, mode, boxes, t1, t2
