@@ -81,10 +81,11 @@ def scale(c, al, ah):
 
 @njit(cache=True, inline="always")
 def sqr(al, ah):
+    # A square is never negative: clamping the widened lower bound at 0 stays sound.
     if al >= 0.0:
-        return dn(al * al), up(ah * ah)
+        return max(0.0, dn(al * al)), up(ah * ah)
     if ah <= 0.0:
-        return dn(ah * ah), up(al * al)
+        return max(0.0, dn(ah * ah)), up(al * al)
     m = max(-al, ah)
     return 0.0, up(m * m)
 

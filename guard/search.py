@@ -208,6 +208,12 @@ def ray_candidate(P, q1, q2, dq1, dq2, cq, cv):
             w[i] = (s * lam * (e - s * v * 0.5 * dt - s * cqm) - cvm) / (1.0 + lam * 0.5 * dt)
         else:
             w[i] = -cvm
+        # A joint resting at (or inside) a stopping target must keep moving away from it
+        # for every correction in the enclosure, or the next state is uncertifiable.
+        if q >= P[P_QMAX1 + 2 * i] - ms and v <= 0.0:
+            w[i] = min(w[i], -cv[2 * i + 1] - 1e-12)
+        if q <= P[P_QMIN1 + 2 * i] + ms and v >= 0.0:
+            w[i] = max(w[i], -cv[2 * i] + 1e-12)
     return w[0], w[1], in_buffer
 
 
@@ -423,20 +429,37 @@ def guard_kernel(P, q1, q2, dq1, dq2, tn1, tn2, qn1, qn2):
         return t1, t2, MODE_RESCHEDULED, boxes, yr1, yr2
 
     # Fallback: brake toward rest as hard as the limits allow.
-    t1 = _clip(base1, -tm1, tm1)
-    t2 = _clip(base2, -tm2, tm2)
+    t1, t2 = brake_torque(P, q1, q2, dq1, dq2)
     return t1, t2, MODE_FALLBACK, boxes, 0.0, 0.0
 
 
 @njit(cache=True)
 def brake_torque(P, q1, q2, dq1, dq2):
-    """Torque bringing the arm toward rest in one step, clipped to the limits [N·m]."""
+    """Proportional braking toward rest within the torque limits [N·m].
+
+    ``τ(s) = h + s M (−q̇/δt)`` decelerates every joint by the same fraction ``s`` of a
+    one-step stop; the largest ``s ∈ [0, 1]`` inside the limits is used. Unlike clipping
+    each joint's stopping torque, this never accelerates a joint (through the coupling of
+    M) that was at rest. If even holding (``s = 0``) exceeds a limit, the hold is clipped.
+    """
     m11, m12, m22 = mass_matrix(P, q2)
     h1, h2 = bias(P, q1, q2, dq1, dq2)
     idt = 1.0 / P[P_DT]
-    t1 = h1 - (m11 * dq1 + m12 * dq2) * idt
-    t2 = h2 - (m12 * dq1 + m22 * dq2) * idt
-    return _clip(t1, -P[P_TMAX1], P[P_TMAX1]), _clip(t2, -P[P_TMAX1 + 1], P[P_TMAX1 + 1])
+    d1 = -(m11 * dq1 + m12 * dq2) * idt
+    d2 = -(m12 * dq1 + m22 * dq2) * idt
+    smax = 1.0
+    for i in range(2):
+        h = h1 if i == 0 else h2
+        d = d1 if i == 0 else d2
+        tm = P[P_TMAX1 + i]
+        if d > 0.0:
+            smax = min(smax, (tm - h) / d)
+        elif d < 0.0:
+            smax = min(smax, (-tm - h) / d)
+    smax = max(smax, 0.0)
+    t1 = _clip(h1 + smax * d1, -P[P_TMAX1], P[P_TMAX1])
+    t2 = _clip(h2 + smax * d2, -P[P_TMAX1 + 1], P[P_TMAX1 + 1])
+    return t1, t2
 
 
 @njit(cache=True)

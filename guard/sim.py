@@ -107,13 +107,17 @@ class Trace:
 
 
 def simulate(controller, plant: Plant, reference, dt: float, t_end: float,
-             noise_std: float = 0.0, seed: int = 0, progress=None) -> Trace:
+             noise_std: float = 0.0, seed: int = 0, progress=None,
+             delay_steps: int = 0) -> Trace:
     """Run ``controller`` on ``plant`` following ``reference`` (Gauss–Seidel, no delay).
 
     ``controller`` is anything with ``step(State, Reference) -> Command``; ``reference`` a
     callable ``t -> (q, dq, ddq)``. ``noise_std`` [rad, rad/s] adds seeded Gaussian
     measurement noise to what the controller sees (never to the plant).
+    ``delay_steps`` makes the plant apply each command that many steps late (zero torque
+    before the first one arrives), as a Jacobi master does.
     """
+    pending = [np.zeros(2)] * delay_steps
     n = int(round(t_end / dt))
     rng = np.random.default_rng(seed)
     rows_t = np.arange(n + 1) * dt
@@ -151,7 +155,11 @@ def simulate(controller, plant: Plant, reference, dt: float, t_end: float,
         RAW[k] = cmd.tau if cmd.tau_raw is None else cmd.tau_raw
         MODE[k] = int(cmd.mode)
         BOX[k] = cmd.boxes
-        VIO[k + 1] = plant.step(cmd.tau, dt)
+        if delay_steps:
+            pending.append(np.asarray(cmd.tau, float))
+            VIO[k + 1] = plant.step(pending.pop(0), dt)
+        else:
+            VIO[k + 1] = plant.step(cmd.tau, dt)
         ref_now = ref_next
         if progress is not None:
             progress(k)

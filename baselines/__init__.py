@@ -1,0 +1,1 @@
+"""Methods people would use instead of the interval guard, behind the same interface."""

@@ -1,0 +1,154 @@
+"""``armguard`` command line: a thin layer over the library (DESIGN §7)."""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from pathlib import Path
+
+__all__ = ["main"]
+
+
+class CLIError(Exception):
+    """A bad argument; the message names it."""
+
+
+def _positive_float(name):
+    def conv(s):
+        try:
+            v = float(s)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be a number, got {s!r}") from None
+        if not (v > 0 and v < float("inf")):
+            raise argparse.ArgumentTypeError(f"{name} must be > 0, got {s!r}")
+        return v
+    return conv
+
+
+def _jobs(s):
+    try:
+        v = int(s)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--jobs must be an integer, got {s!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"--jobs must be >= 1, got {s!r}")
+    return v
+
+
+def cmd_simulate(a) -> int:
+    from .figures import fig_paper
+    from .methods import METHODS
+    from .runner import run
+    from .scenarios import get_scenario
+
+    if a.guard not in METHODS:
+        raise CLIError(f"--guard: unknown guard {a.guard!r}; choose from {sorted(METHODS)}")
+    sc = get_scenario(a.scenario, a.dt, a.scenarios_file)
+    res = run(sc, a.guard, via=a.via)
+    out = Path(a.out or f"out/{sc.name}_{a.guard}_{a.via}.csv")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    res.trace.to_csv(out)
+    figs = [] if a.no_figures else fig_paper({a.guard: res.trace}, sc, str(out.with_suffix("")))
+    m = res.metrics.as_dict()
+    print(f"{sc.key} guard={a.guard} via={a.via}")
+    for k, v in m.items():
+        print(f"  {k:24s} {v:.6g}" if isinstance(v, float) else f"  {k:24s} {v}")
+    print(f"wrote {out}" + (f" and {len(figs)} figures" if figs else ""))
+    return 0
+
+
+def cmd_build(a) -> int:
+    from fmu_src.build import build_all
+    for p in build_all(Path(a.dest)):
+        print(f"built {p}")
+    return 0
+
+
+def cmd_check(a) -> int:
+    from fmu_src.check import check_all
+    problems = check_all(Path(a.dest))
+    for p in problems:
+        print(f"PROBLEM: {p}")
+    print("check: ok" if not problems else f"check: {len(problems)} problem(s)")
+    return 1 if problems else 0
+
+
+def cmd_bench(a) -> int:
+    from .bench import run_bench
+    recs = run_bench(scenarios=a.scenarios, guards=a.guards, jobs=a.jobs, out=Path(a.out),
+                     executor=a.executor, scheduler=a.scheduler, scenarios_file=a.scenarios_file,
+                     quick=a.quick)
+    print(f"wrote {len(recs)} records to {a.out}/results.json and results.csv")
+    return 0
+
+
+def cmd_report(a) -> int:
+    from .report import build_report
+    paths = build_report(Path(a.out))
+    for p in paths:
+        print(f"wrote {p}")
+    return 0
+
+
+def cmd_demo(a) -> int:
+    from .demo import demo
+    return demo(jobs=a.jobs, out=Path(a.out), quick=a.quick)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from .methods import METHODS
+
+    p = argparse.ArgumentParser(prog="armguard", description=__doc__)
+    sub = p.add_subparsers(dest="cmd", required=True)
+    s = sub.add_parser("simulate", help="run one guard on one scenario; CSV + figures")
+    s.add_argument("--scenario", required=True)
+    s.add_argument("--guard", default="interval", help=f"one of {sorted(METHODS)}")
+    s.add_argument("--dt", type=_positive_float("--dt"), default=None, help="control period [s]")
+    s.add_argument("--via", choices=["python", "fmu"], default="python")
+    s.add_argument("--out", default=None, help="CSV path (figures beside it)")
+    s.add_argument("--no-figures", action="store_true")
+    s.add_argument("--scenarios-file", default=None)
+    s.set_defaults(func=cmd_simulate)
+    for name, func, hlp in (("build", cmd_build, "build the FMUs and the SSP"),
+                            ("check", cmd_check, "validate the FMUs and smoke-simulate them")):
+        s = sub.add_parser(name, help=hlp)
+        s.add_argument("--dest", default="dist/fmu")
+        s.set_defaults(func=func)
+    s = sub.add_parser("bench", help="every guard × scenario, in parallel")
+    s.add_argument("--scenarios", nargs="+", default=None)
+    s.add_argument("--guards", nargs="+", default=None)
+    s.add_argument("--jobs", type=_jobs, default=os.cpu_count() or 1)
+    s.add_argument("--out", default="reports")
+    s.add_argument("--executor", choices=["local", "dask"], default="local")
+    s.add_argument("--scheduler", default=None, help="Dask scheduler address")
+    s.add_argument("--scenarios-file", default=None)
+    s.add_argument("--quick", action="store_true", help="1 ms runs only (skip δt sweeps)")
+    s.set_defaults(func=cmd_bench)
+    s = sub.add_parser("report", help="HTML + Markdown report from reports/results.json")
+    s.add_argument("--out", default="reports")
+    s.set_defaults(func=cmd_report)
+    s = sub.add_parser("demo", help="build FMUs, run through fmpy, bench, report")
+    s.add_argument("--jobs", type=_jobs, default=os.cpu_count() or 1)
+    s.add_argument("--out", default="reports")
+    s.add_argument("--quick", action="store_true")
+    s.set_defaults(func=cmd_demo)
+    return p
+
+
+def main(argv=None) -> int:
+    from .scenarios import ScenarioError
+
+    p = build_parser()
+    a = p.parse_args(argv)
+    if getattr(a, "executor", None) == "dask" and not a.scheduler:
+        p.error("--scheduler: required with --executor dask (address of a Dask scheduler)")
+    try:
+        return a.func(a)
+    except (CLIError, ScenarioError) as e:
+        print(f"armguard: error: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,91 @@
+"""Figures (plotting kept apart from computing): the paper's Figs 4–6 and phase planes."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+__all__ = ["fig_joint_angles", "fig_velocities", "fig_path", "fig_paper", "save"]
+
+
+def _plt():
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    return plt
+
+
+def fig_joint_angles(traces: dict, limits, title=""):
+    """Paper Fig 4: joint angles vs time for each trace, reference and limits."""
+    plt = _plt()
+    fig, axes = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
+    first = next(iter(traces.values()))
+    for j, ax in enumerate(axes):
+        ax.plot(first.t, first.q_ref[:, j], "k-", lw=1.2, label="reference")
+        for name, tr in traces.items():
+            ax.plot(tr.t, tr.q[:, j], "--", lw=1.2, label=name)
+        ax.axhline(limits.q_max[j], color="r", lw=0.8, ls=":", label="limit")
+        ax.axhline(limits.q_min[j], color="r", lw=0.8, ls=":")
+        ax.set_ylabel(f"q{j + 1} [rad]")
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=7, ncol=3)
+    axes[-1].set_xlabel("t [s]")
+    fig.suptitle(title or "Joint angles (paper Fig 4)")
+    fig.tight_layout()
+    return fig
+
+
+def fig_velocities(traces: dict, limits, title=""):
+    """Paper Fig 5: joint velocities vs time."""
+    plt = _plt()
+    fig, axes = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
+    first = next(iter(traces.values()))
+    for j, ax in enumerate(axes):
+        ax.plot(first.t, first.dq_ref[:, j], "k-", lw=1.0, label="reference")
+        for name, tr in traces.items():
+            ax.plot(tr.t, tr.dq[:, j], lw=1.0, label=name)
+        ax.set_ylabel(f"dq{j + 1} [rad/s]")
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=7, ncol=3)
+    axes[-1].set_xlabel("t [s]")
+    fig.suptitle(title or "Joint velocities (paper Fig 5)")
+    fig.tight_layout()
+    return fig
+
+
+def fig_path(traces: dict, arm, title=""):
+    """Paper Fig 6: end-effector path in the x–y plane."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(5.5, 5))
+    first = next(iter(traces.values()))
+    qr = first.q_ref
+    xr = arm.l1 * np.cos(qr[:, 0]) + arm.l2 * np.cos(qr[:, 0] + qr[:, 1])
+    yr = arm.l1 * np.sin(qr[:, 0]) + arm.l2 * np.sin(qr[:, 0] + qr[:, 1])
+    ax.plot(xr, yr, "k-", lw=1.2, label="reference")
+    for name, tr in traces.items():
+        ax.plot(tr.xy[:, 0], tr.xy[:, 1], "--", lw=1.2, label=name)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    fig.suptitle(title or "End-effector path (paper Fig 6)")
+    fig.tight_layout()
+    return fig
+
+
+def save(fig, path):
+    fig.savefig(path, dpi=110)
+    _plt().close(fig)
+
+
+def fig_paper(traces: dict, scenario, stem) -> list:
+    """Write Figs 4–6 for ``traces`` as ``{stem}_angles.png`` etc.; returns the paths."""
+    out = []
+    for suffix, fig in (("angles", fig_joint_angles(traces, scenario.limits, f"{scenario.key}: joint angles")),
+                        ("velocities", fig_velocities(traces, scenario.limits, f"{scenario.key}: joint velocities")),
+                        ("path", fig_path(traces, scenario.arm, f"{scenario.key}: end-effector path"))):
+        p = f"{stem}_{suffix}.png"
+        save(fig, p)
+        out.append(p)
+    return out

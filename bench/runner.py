@@ -1,0 +1,46 @@
+"""Run one method on one scenario, in Python or through the FMUs, and score it."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from guard.metrics import Metrics
+from guard.sim import Plant, Trace, simulate
+
+from .methods import make_method
+from .scenarios import Scenario
+
+__all__ = ["RunResult", "run"]
+
+
+@dataclass(frozen=True)
+class RunResult:
+    scenario: Scenario
+    method: str
+    via: str
+    trace: Trace
+    metrics: Metrics
+
+    def record(self) -> dict:
+        """A flat record for results.json/csv (DESIGN §6 names plus keys)."""
+        return {"scenario": self.scenario.name, "guard": self.method, "dt": self.scenario.dt,
+                "via": self.via, **self.metrics.as_dict()}
+
+
+def run(scenario: Scenario, method: str, via: str = "python", options: dict | None = None,
+        warmup: bool = True) -> RunResult:
+    """Simulate ``method`` on ``scenario`` (``via='python'`` or ``'fmu'``)."""
+    if via == "fmu":
+        if method != "interval":
+            raise ValueError("--via fmu runs the interval guard FMU; baselines run in Python")
+        from fmu_src.master import run_fmus
+        trace = run_fmus(scenario, options or {})
+        return RunResult(scenario, method, via, trace, trace.metrics())
+    if via != "python":
+        raise ValueError(f"via must be 'python' or 'fmu', got {via!r}")
+    ctrl = make_method(method, scenario.model, scenario.limits, scenario.dt, **(options or {}))
+    if warmup and hasattr(ctrl, "warmup"):
+        ctrl.warmup()
+    plant = Plant(scenario.arm, scenario.limits, scenario.q0, scenario.dq0)
+    trace = simulate(ctrl, plant, scenario.reference, scenario.dt, scenario.t_end,
+                     noise_std=scenario.noise_std, seed=scenario.seed)
+    return RunResult(scenario, method, via, trace, trace.metrics())

@@ -1,0 +1,179 @@
+"""Scenario library: named, seeded scenarios loaded from TOML data (``scenarios.toml``)."""
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from guard.params import ArmParams, Limits
+from guard.reference import make_reference
+
+__all__ = ["Scenario", "ScenarioError", "load_scenarios", "get_scenario", "DEFAULT_FILE"]
+
+DEFAULT_FILE = Path(__file__).with_name("scenarios.toml")
+_TOP = {"description", "reference", "limits", "arm", "model_mass_factor", "dt", "t_end",
+        "noise_std", "seed", "q0", "dq0"}
+_ARM = {"m1", "m2", "l1", "l2", "lc1", "lc2", "I1", "I2", "g"}
+_LIM = {"tau_max", "q_min", "q_max", "v_max"}
+
+
+class ScenarioError(ValueError):
+    """A scenario file or entry is invalid; the message names the field."""
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One scenario at one control period.
+
+    Attributes
+    ----------
+    name : str
+    description : str
+    arm : ArmParams        the plant's true parameters
+    model : ArmParams      the guard's / baselines' model
+    limits : Limits
+    reference_spec : dict  profile name and numbers (see :mod:`guard.reference`)
+    dt : float             control period [s]
+    t_end : float          horizon [s]
+    noise_std : float      measurement noise std [rad, rad/s]
+    seed : int
+    q0, dq0 : tuple        initial state [rad], [rad/s]
+    """
+
+    name: str
+    description: str
+    arm: ArmParams
+    model: ArmParams
+    limits: Limits
+    reference_spec: dict
+    dt: float
+    t_end: float
+    noise_std: float = 0.0
+    seed: int = 0
+    q0: tuple = ()
+    dq0: tuple = ()
+
+    @property
+    def reference(self):
+        return make_reference(**self.reference_spec)
+
+    @property
+    def key(self) -> str:
+        return f"{self.name}@{self.dt * 1e3:g}ms"
+
+    def at(self, dt: float) -> "Scenario":
+        return replace(self, dt=float(dt))
+
+
+def _num(v, where):
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        raise ScenarioError(f"{where}: expected a finite number, got {v!r}")
+    return float(v)
+
+
+def _pair(v, where):
+    if not isinstance(v, list) or len(v) != 2:
+        raise ScenarioError(f"{where}: expected a list of two numbers, got {v!r}")
+    return tuple(_num(x, f"{where}[{i}]") for i, x in enumerate(v))
+
+
+def _arm(d, where) -> ArmParams:
+    bad = set(d) - _ARM
+    if bad:
+        raise ScenarioError(f"{where}: unknown field(s) {sorted(bad)}; known: {sorted(_ARM)}")
+    vals = {k: _num(v, f"{where}.{k}") for k, v in d.items()}
+    for k in ("m1", "m2", "l1", "l2"):
+        if k not in vals:
+            raise ScenarioError(f"{where}.{k}: missing")
+    base = ArmParams.rods(vals["m1"], vals["m2"], vals["l1"], vals["l2"], vals.get("g", 0.0))
+    try:
+        return replace(base, **{k: v for k, v in vals.items()
+                                if k in ("lc1", "lc2", "I1", "I2")})
+    except ValueError as e:
+        raise ScenarioError(f"{where}: {e}") from None
+
+
+def _limits(d, where) -> Limits:
+    bad = set(d) - _LIM
+    if bad:
+        raise ScenarioError(f"{where}: unknown field(s) {sorted(bad)}; known: {sorted(_LIM)}")
+    try:
+        return Limits(**{k: _pair(v, f"{where}.{k}") for k, v in d.items()})
+    except ValueError as e:
+        raise ScenarioError(f"{where}: {e}") from None
+
+
+def _build(name, entry, defaults) -> list[Scenario]:
+    where = f"scenario.{name}"
+    if not isinstance(entry, dict):
+        raise ScenarioError(f"{where}: expected a table")
+    bad = set(entry) - _TOP
+    if bad:
+        raise ScenarioError(f"{where}: unknown field(s) {sorted(bad)}; known: {sorted(_TOP)}")
+    arm_d = {**defaults.get("arm", {}), **entry.get("arm", {})}
+    lim_d = {**defaults.get("limits", {}), **entry.get("limits", {})}
+    arm = _arm(arm_d, f"{where}.arm")
+    limits = _limits(lim_d, f"{where}.limits")
+    mf = _num(entry.get("model_mass_factor", 1.0), f"{where}.model_mass_factor")
+    if mf <= 0:
+        raise ScenarioError(f"{where}.model_mass_factor: must be > 0")
+    model = arm if mf == 1.0 else arm.scaled(mf)
+    ref = entry.get("reference")
+    if not isinstance(ref, dict) or "profile" not in ref:
+        raise ScenarioError(f"{where}.reference: expected a table with a 'profile'")
+    try:
+        refobj = make_reference(**ref)
+        refobj(0.0)
+    except (ValueError, TypeError) as e:
+        raise ScenarioError(f"{where}.reference: {e}") from None
+    dts = entry.get("dt", defaults.get("dt", 0.001))
+    dts = dts if isinstance(dts, list) else [dts]
+    dts = [_num(x, f"{where}.dt") for x in dts]
+    if not dts or any(x <= 0 or x > 0.1 for x in dts):
+        raise ScenarioError(f"{where}.dt: every control period must be in (0, 0.1] s, got {dts}")
+    t_end = _num(entry.get("t_end", defaults.get("t_end", 5.0)), f"{where}.t_end")
+    if t_end <= 0:
+        raise ScenarioError(f"{where}.t_end: must be > 0")
+    noise = _num(entry.get("noise_std", 0.0), f"{where}.noise_std")
+    if noise < 0:
+        raise ScenarioError(f"{where}.noise_std: must be >= 0")
+    seed = entry.get("seed", 0)
+    if not isinstance(seed, int) or isinstance(seed, bool):
+        raise ScenarioError(f"{where}.seed: expected an integer, got {seed!r}")
+    r0 = refobj(0.0)
+    q0 = _pair(entry["q0"], f"{where}.q0") if "q0" in entry else tuple(map(float, r0[0]))
+    dq0 = _pair(entry["dq0"], f"{where}.dq0") if "dq0" in entry else tuple(map(float, r0[1]))
+    desc = entry.get("description", "")
+    if not isinstance(desc, str):
+        raise ScenarioError(f"{where}.description: expected a string")
+    return [Scenario(name, desc, arm, model, limits, dict(ref), dt, t_end, noise, seed, q0, dq0)
+            for dt in dts]
+
+
+def load_scenarios(path=None) -> dict[str, list[Scenario]]:
+    """Load a scenario file: name → one :class:`Scenario` per control period."""
+    path = Path(path) if path else DEFAULT_FILE
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as e:
+        raise ScenarioError(f"{path}: not valid TOML: {e}") from None
+    bad = set(data) - {"defaults", "scenario"}
+    if bad:
+        raise ScenarioError(f"{path}: unknown top-level table(s) {sorted(bad)}")
+    defaults = data.get("defaults", {})
+    entries = data.get("scenario", {})
+    if not entries:
+        raise ScenarioError(f"{path}: no [scenario.NAME] tables")
+    return {name: _build(name, e, defaults) for name, e in entries.items()}
+
+
+def get_scenario(name: str, dt: float | None = None, path=None) -> Scenario:
+    """One scenario by name; ``dt`` picks (or overrides) the control period."""
+    lib = load_scenarios(path)
+    if name not in lib:
+        raise ScenarioError(f"unknown scenario {name!r}; choose from {sorted(lib)}")
+    sc = lib[name][0]
+    return sc if dt is None else sc.at(dt)

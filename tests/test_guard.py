@@ -1,0 +1,117 @@
+"""The interval guard end to end on the plant, and its Python API."""
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from guard import (PAPER_ARM, PAPER_HIGH, PAPER_LOW, Command, GuardParams, IntervalGuard, Mode,
+                   Reference, State)
+from guard.reference import PaperReference
+from guard.sim import Plant, simulate
+
+LIMITS = {"paper-high": PAPER_HIGH, "paper-low": PAPER_LOW}
+
+
+def run(name, dt, params=None, delay_steps=0, arm=PAPER_ARM):
+    lim = LIMITS[name]
+    ref = PaperReference()
+    g = IntervalGuard(arm, lim, dt, params)
+    q0, dq0, _ = ref(0.0)
+    return simulate(g, Plant(arm, lim, q0, dq0), ref, dt, 5.0, delay_steps=delay_steps)
+
+
+@pytest.fixture(scope="module")
+def runs_1ms():
+    return {n: run(n, 1e-3) for n in LIMITS}
+
+
+@pytest.mark.parametrize("name,excess", [("paper-high", 5e-4), ("paper-low", 5e-3)])
+def test_paper_scenarios_1ms_safe_and_tracking(runs_1ms, name, excess):
+    tr = runs_1ms[name]
+    m = tr.metrics()
+    assert m.max_violation_rad == 0.0 and m.violation_steps == 0
+    tau = tr.tau[:-1]
+    assert np.all(np.abs(tau) <= np.array(LIMITS[name].tau_max) * (1 + 1e-12))
+    assert m.excess_rms_rad <= excess
+    assert m.fallbacks <= 2, "fallbacks at 1 ms should be (nearly) absent"
+    assert m.interventions > 100, "the guard must actually have had to act"
+
+
+@pytest.mark.parametrize("name", sorted(LIMITS))
+def test_no_chattering_after_leaving_the_limit(runs_1ms, name):
+    tr = runs_1ms[name]
+    assert tr.metrics().chatter < 20.0
+    late = tr.t >= 1.6
+    # torque sign flips every step would show as alternating signs: count them directly
+    tau = tr.tau[late][:-1, 0]
+    big = np.abs(tau) > 0.05 * LIMITS[name].tau_max[0]
+    alternations = np.sum((np.sign(tau[1:]) != np.sign(tau[:-1])) & big[1:] & big[:-1])
+    assert alternations < 10
+
+
+@pytest.mark.parametrize("dt", [2e-3, 5e-3, 1e-2, 2e-2])
+@pytest.mark.parametrize("name", sorted(LIMITS))
+def test_zero_violations_across_control_periods(name, dt):
+    tr = run(name, dt)
+    assert tr.metrics().max_violation_rad == 0.0
+    assert np.all(np.abs(tr.tau[:-1]) <= np.array(LIMITS[name].tau_max) * (1 + 1e-12))
+
+
+def test_delay_compensation_keeps_a_jacobi_loop_safe():
+    m = run("paper-high", 1e-3, GuardParams(delay_steps=1), delay_steps=1).metrics()
+    assert m.max_violation_rad == 0.0
+
+
+def test_delay_unaware_guard_is_not_guaranteed_under_delay():
+    """Without compensation a one-step delay breaks the prediction; we report, not assert safety."""
+    m = run("paper-high", 1e-2, delay_steps=1).metrics()
+    assert m.max_violation_rad >= 0.0
+
+
+def test_bad_inputs_give_mode_3_and_defined_output():
+    g = IntervalGuard(PAPER_ARM, PAPER_HIGH, 1e-3)
+    ref = Reference(np.zeros(2), np.zeros(2), np.zeros(2))
+    c = g.step(State(np.array([math.nan, 0.0]), np.zeros(2)), ref)
+    assert c.mode == Mode.BAD_INPUT and np.all(c.tau == 0) and "non-finite" in c.note
+    c = g.step(State(np.array([3.0, 0.0]), np.array([1.0, 0.0])), ref)
+    assert c.mode == Mode.BAD_INPUT and "q1" in c.note
+    assert np.all(np.abs(c.tau) <= np.array(PAPER_HIGH.tau_max))
+    assert c.tau[0] < 0, "brakes a joint moving up"
+    c = g.step(State(np.zeros(2), np.array([0.0, 5.0])), ref)
+    assert c.mode == Mode.BAD_INPUT and "dq2" in c.note
+    c = g.step(State(np.zeros(2), np.zeros(2)), Reference(np.array([math.inf, 0]), np.zeros(2), np.zeros(2)))
+    assert c.mode == Mode.BAD_INPUT
+    c = g.step(State(np.zeros(2), np.zeros(2)), ref)
+    assert c.mode == Mode.NOMINAL
+
+
+def test_deterministic_and_nominal_passes_far_from_limits():
+    g = IntervalGuard(PAPER_ARM, PAPER_HIGH, 1e-3)
+    st = State(np.array([0.1, 0.2]), np.array([0.5, -0.3]))
+    ref = Reference(np.array([0.12, 0.18]), np.array([0.5, -0.3]), np.zeros(2))
+    a, b = g.step(st, ref), g.step(st, ref)
+    assert np.array_equal(a.tau, b.tau) and a.mode == b.mode == Mode.NOMINAL
+    assert np.allclose(a.tau, g.nominal(st.q, st.dq, ref))
+
+
+def test_external_nominal_torque_is_used():
+    g = IntervalGuard(PAPER_ARM, PAPER_HIGH, 1e-3)
+    st = State(np.array([0.1, 0.2]), np.zeros(2))
+    c = g.step(st, Reference(st.q, np.zeros(2), np.zeros(2), tau_nom=np.array([0.3, -0.1])))
+    assert np.allclose(c.tau, [0.3, -0.1]) and c.mode == Mode.NOMINAL
+
+
+def test_api_hygiene_frozen_records_and_clear_errors():
+    for cls in (Command, State, Reference, GuardParams):
+        assert dataclasses.is_dataclass(cls) and cls.__dataclass_params__.frozen
+        assert cls.__doc__
+    with pytest.raises(ValueError, match="kp"):
+        GuardParams(kp=0.0)
+    with pytest.raises(ValueError, match="objective"):
+        GuardParams(objective="fast")
+    with pytest.raises(ValueError, match="dt"):
+        IntervalGuard(PAPER_ARM, PAPER_HIGH, -1.0)
+    import guard
+    for n in guard.__all__:
+        assert getattr(guard, n).__doc__ or not callable(getattr(guard, n))
