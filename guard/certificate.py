@@ -32,7 +32,10 @@ P_VMAX1, P_VMAX2, P_TMAX1, P_TMAX2 = 9, 10, 11, 12
 P_DT, P_EPS, P_MHARD, P_MSTOP = 13, 14, 15, 16
 P_BUDGET, P_DEPTH, P_NSUB = 17, 18, 19
 P_KP, P_KV, P_OBJ, P_REFINE = 20, 21, 22, 23
-P_SIZE = 24
+# > 0 replaces the interval enclosure by checks at that many sampled points of the path:
+# the paper's foil (baselines.sampled), sharing everything else with the guard.
+P_SAMPLES = 24
+P_SIZE = 25
 
 CERTIFIED, UNDECIDED, INFEASIBLE = 1, 0, -1
 
@@ -165,6 +168,8 @@ def certify_state(P, q1l, q1h, q2l, q2h, v1l, v1h, v2l, v2h):
             status = 0
     if status == 0:
         return 0
+    if P[P_SAMPLES] > 0:
+        return _certify_sampled(P, q1l, q1h, q2l, q2h, v1l, v1h, v2l, v2h)
     ms = P[P_MHARD] + P[P_MSTOP]
     s1, u1, d1 = _joint_path(q1l, q1h, v1l, v1h, P[P_QMIN1] + ms, P[P_QMAX1] - ms)
     if s1 == -1:
@@ -243,3 +248,57 @@ def certify_state(P, q1l, q1h, q2l, q2h, v1l, v1h, v2l, v2h):
             st_d[n + 1] = dep + 1
             n += 2
     return 1
+
+
+@njit(cache=True)
+def sampled_point(P, q1, q2, v1, v2):
+    """Torque check of one state's stopping path at ``N = P[P_SAMPLES]`` values of ρ only.
+
+    This is what "checking some sampled points" means (paper Section III-B): cheap, and
+    blind to a torque peak between samples. Returns True when every sample is within limits.
+    """
+    n = int(P[P_SAMPLES])
+    ms = P[P_MHARD] + P[P_MSTOP]
+    tg1 = P[P_QMAX1] - ms if v1 > 0 else P[P_QMIN1] + ms
+    tg2 = P[P_QMAX2] - ms if v2 > 0 else P[P_QMIN2] + ms
+    e1 = abs(tg1 - q1)
+    e2 = abs(tg2 - q2)
+    if (v1 != 0.0 and e1 <= 0.0) or (v2 != 0.0 and e2 <= 0.0):
+        return False
+    l1 = abs(v1) / e1 if v1 != 0.0 else 0.0
+    l2 = abs(v2) / e2 if v2 != 0.0 else 0.0
+    lm = max(l1, l2)
+    for k in range(n):
+        rm = 1.0 - k / (n - 1) if n > 1 else 1.0
+        r1 = rm ** (l1 / lm) if lm > 0 else 1.0
+        r2 = rm ** (l2 / lm) if lm > 0 else 1.0
+        s1 = 1.0 if v1 > 0 else -1.0
+        s2 = 1.0 if v2 > 0 else -1.0
+        p1 = tg1 - s1 * r1 * e1 if v1 != 0.0 else q1
+        p2 = tg2 - s2 * r2 * e2 if v2 != 0.0 else q2
+        t1l, t1h, t2l, t2h = path_torque(P, p1, p1, r1 * v1, r1 * v1, -r1 * l1 * v1, -r1 * l1 * v1,
+                                         p2, p2, r2 * v2, r2 * v2, -r2 * l2 * v2, -r2 * l2 * v2)
+        t1 = 0.5 * (t1l + t1h)
+        t2 = 0.5 * (t2l + t2h)
+        if abs(t1) > P[P_TMAX1] or abs(t2) > P[P_TMAX2]:
+            return False
+    return True
+
+
+@njit(cache=True)
+def _certify_sampled(P, q1l, q1h, q2l, q2h, v1l, v1h, v2l, v2h):
+    """F for the sampled foil: the box's centre and its low/high corners, sampled."""
+    ok = 0
+    for c in range(3):
+        f = 0.5 if c == 0 else (0.0 if c == 1 else 1.0)
+        q1 = q1l + f * (q1h - q1l)
+        q2 = q2l + f * (q2h - q2l)
+        v1 = v1l + f * (v1h - v1l)
+        v2 = v2l + f * (v2h - v2l)
+        if sampled_point(P, q1, q2, v1, v2):
+            ok += 1
+    if ok == 3:
+        return 1
+    if ok == 0:
+        return -1
+    return 0

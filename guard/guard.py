@@ -119,6 +119,31 @@ def validate_inputs(q, dq, limits: Limits, tol: float = POSITION_TOLERANCE) -> s
     return ""
 
 
+def param_vector(arm: ArmParams, limits: Limits, dt: float, kp: float = 400.0,
+                 kv: float | None = None, margin: float = 1e-7,
+                 stop_margin: float = 0.0) -> np.ndarray:
+    """The numba kernels' parameter vector (layout in :mod:`guard.certificate`).
+
+    Baselines build theirs here too, so all methods share one model and one nominal law.
+    """
+    P = np.zeros(C.P_SIZE)
+    P[0:5] = arm.model_vector()
+    P[C.P_QMIN1:C.P_QMAX2 + 1] = limits.vector()[0:4]
+    P[C.P_VMAX1], P[C.P_VMAX2] = limits.v_max
+    P[C.P_TMAX1], P[C.P_TMAX2] = limits.tau_max
+    P[C.P_DT] = dt
+    P[C.P_MHARD] = margin
+    P[C.P_MSTOP] = stop_margin
+    P[C.P_NSUB] = max(2, math.ceil(dt / 2.5e-4 - 1e-9))
+    P[C.P_KP] = kp
+    P[C.P_KV] = 2.0 * math.sqrt(kp) if kv is None else kv
+    P[C.P_EPS] = 1e-3
+    P[C.P_BUDGET] = 200
+    P[C.P_DEPTH] = 4
+    P[C.P_REFINE] = 12
+    return P
+
+
 class IntervalGuard:
     """The paper's guard, made correct (DESIGN §2–3).
 
@@ -147,20 +172,11 @@ class IntervalGuard:
         m_hard, m_stop = default_margins(arm, limits, dt)
         self.margin = m_hard if params.margin is None else params.margin
         self.stop_margin = m_stop if params.stop_margin is None else params.stop_margin
-        P = np.zeros(C.P_SIZE)
-        P[0:5] = arm.model_vector()
-        P[C.P_QMIN1:C.P_QMAX2 + 1] = limits.vector()[0:4]
-        P[C.P_VMAX1], P[C.P_VMAX2] = limits.v_max
-        P[C.P_TMAX1], P[C.P_TMAX2] = limits.tau_max
-        P[C.P_DT] = self.dt
+        P = param_vector(arm, limits, self.dt, kp=params.kp, kv=params.kv_eff,
+                         margin=self.margin, stop_margin=self.stop_margin)
         P[C.P_EPS] = params.eps
-        P[C.P_MHARD] = self.margin
-        P[C.P_MSTOP] = self.stop_margin
         P[C.P_BUDGET] = params.max_boxes
         P[C.P_DEPTH] = params.max_cell_depth
-        P[C.P_NSUB] = max(2, math.ceil(self.dt / 2.5e-4 - 1e-9))
-        P[C.P_KP] = params.kp
-        P[C.P_KV] = params.kv_eff
         P[C.P_OBJ] = 0.0 if params.objective == "nominal" else 1.0
         P[C.P_REFINE] = params.refine_iters
         self.P = P

@@ -1,0 +1,98 @@
+"""What every baseline shares with the guard: the model, the nominal law, the interface."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from guard.dynamics import TwoLinkArm
+from guard.guard import Command, Mode, Reference, State, param_vector, validate_inputs
+from guard.params import ArmParams, Limits
+from guard.search import brake_torque, computed_torque
+
+__all__ = ["Baseline", "conservative_deceleration"]
+
+
+def conservative_deceleration(arm: ArmParams, limits: Limits, n: int = 73) -> np.ndarray:
+    """Deceleration [rad/s²] the torque limits provide in every posture, per joint.
+
+    The largest ``a`` such that any joint accelerations with ``|a_j| ≤ a`` are realizable
+    at rest: ``Σ_j |M_ij(q2)| a + |G_i| ≤ τ_max,i`` for all ``q2`` (gravity bounded by its
+    maximum). Velocity-dependent torques are left out, as kinematic limiters do: at the
+    paper's v_max the Coriolis torque alone can exceed τ_2,max, so no speed-independent
+    bound would exist. The benchmark shows what this assumption costs.
+    """
+    m = arm.model_vector()
+    tmax = np.array(limits.tau_max)
+    grav = np.array([abs(m[3]) + abs(m[4]), abs(m[4])])
+    a = np.inf
+    for q2 in np.linspace(-math.pi, math.pi, n):
+        c = math.cos(q2)
+        M = np.abs(np.array([[m[0] + 2 * m[1] * c, m[2] + m[1] * c], [m[2] + m[1] * c, m[2]]]))
+        a = min(a, float(np.min((tmax - grav) / M.sum(axis=1))))
+    if a <= 0:
+        raise ValueError("the torque limits cannot hold the arm against gravity")
+    return np.array([a, a])
+
+
+class Baseline:
+    """Base of the baselines: same constructor and ``step`` contract as the guard.
+
+    Subclasses implement :meth:`control` returning the raw torque (and optionally a mode);
+    clipping, bad-input handling and the :class:`Command` are done here once.
+    """
+
+    name = "baseline"
+    #: Baselines are not protected by the guard's out-of-range rejection: only non-finite
+    #: inputs are bad input for them, so a method that lets the arm overshoot is seen to.
+    reject_out_of_range = False
+
+    def __init__(self, arm: ArmParams, limits: Limits, dt: float, kp: float = 400.0,
+                 kv: float | None = None):
+        if not (math.isfinite(dt) and dt > 0):
+            raise ValueError(f"dt must be a finite number > 0, got {dt!r}")
+        self.arm = arm
+        self.limits = limits
+        self.dt = float(dt)
+        self.P = param_vector(arm, limits, self.dt, kp=kp, kv=kv)
+        self.model = TwoLinkArm(arm)
+        self.tau_max = np.array(limits.tau_max)
+
+    def nominal(self, q, dq, ref: Reference) -> np.ndarray:
+        """Computed-torque law (eq 4), the same as the guard's [N·m]."""
+        if ref.tau_nom is not None:
+            return np.asarray(ref.tau_nom, float)
+        return np.array(computed_torque(self.P, q[0], q[1], dq[0], dq[1], ref.q[0], ref.q[1],
+                                        ref.dq[0], ref.dq[1], ref.ddq[0], ref.ddq[1]))
+
+    def nominal_acceleration(self, q, dq, ref: Reference) -> np.ndarray:
+        return self.model.forward_dynamics(q, dq, self.nominal(q, dq, ref))
+
+    def control(self, q, dq, ref: Reference):
+        raise NotImplementedError
+
+    def step(self, state: State, ref: Reference) -> Command:
+        q = np.asarray(state.q, float)
+        dq = np.asarray(state.dq, float)
+        bad = validate_inputs(q, dq, self.limits) if self.reject_out_of_range else (
+            "" if np.all(np.isfinite(np.concatenate([q, dq]))) else f"non-finite state q={q} dq={dq}")
+        if not bad and not np.all(np.isfinite(np.concatenate([ref.q, ref.dq, ref.ddq]))):
+            bad = "non-finite reference"
+        if bad:
+            tau = np.zeros(2)
+            if np.all(np.isfinite(np.concatenate([q, dq]))):
+                tau = np.array(brake_torque(self.P, q[0], q[1], *np.clip(dq, -1e3, 1e3)))
+            return Command(tau, Mode.BAD_INPUT, 0, tau, bad)
+        out = self.control(q, dq, ref)
+        raw, mode = (out if isinstance(out, tuple) else (out, None))
+        raw = np.asarray(raw, float)
+        tau = np.clip(raw, -self.tau_max, self.tau_max)
+        if mode is None:
+            n = self.nominal(q, dq, ref)
+            mode = Mode.NOMINAL if np.allclose(raw, n, rtol=0, atol=1e-12) else Mode.RESCHEDULED
+        return Command(tau, mode, 0, raw)
+
+    def warmup(self) -> None:
+        """Compile or build whatever the method needs, outside the timed steps."""
+        z = np.zeros(2)
+        self.step(State(z, z), Reference(z, z, z))

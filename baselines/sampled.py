@@ -1,0 +1,24 @@
+"""``sampled``: the paper's foil — the same guard, the stopping-path torque checked at N
+sampled points instead of an interval enclosure (paper Section III-B).
+
+Everything else (search, prediction, ray, fallback) is the guard's own code; only the
+certificate's path check is swapped, through the shared parameter vector.
+"""
+from __future__ import annotations
+
+from guard.certificate import P_SAMPLES
+from guard.guard import IntervalGuard
+from guard.params import GuardParams
+
+
+class SampledGuard(IntervalGuard):
+    """Interval guard whose path check samples ``n_samples`` points of ρ ∈ [0, 1]."""
+
+    name = "sampled"
+
+    def __init__(self, arm, limits, dt, n_samples: int = 5, **params):
+        if not isinstance(n_samples, int) or n_samples < 1:
+            raise ValueError(f"n_samples must be an integer >= 1, got {n_samples!r}")
+        super().__init__(arm, limits, dt, GuardParams(**params))
+        self.n_samples = n_samples
+        self.P[P_SAMPLES] = n_samples

@@ -1,0 +1,151 @@
+"""Every method behind the same interface; the sampled foil's counterexample; QP optimality."""
+import math
+
+import numpy as np
+import pytest
+
+from bench.methods import METHODS, make_method
+from guard import PAPER_ARM, PAPER_HIGH, Command, Limits, Mode, Reference, State
+from guard.certificate import P_SAMPLES, certify_state, sampled_point
+from guard.dynamics import TwoLinkArm, zoh_step
+
+from helpers import path_params, sampled_path_torque
+
+ALL = sorted(METHODS)
+
+
+@pytest.fixture(scope="module")
+def methods():
+    out = {}
+    for name in ALL:
+        m = make_method(name, PAPER_ARM, PAPER_HIGH, 1e-3)
+        m.warmup()
+        out[name] = m
+    return out
+
+
+def _states(n=25, seed=0):
+    rng = np.random.default_rng(seed)
+    for _ in range(n):
+        q = rng.uniform(-2.0, 2.0, 2)
+        dq = rng.uniform(-2.5, 2.5, 2)
+        ref = Reference(q + rng.uniform(-0.5, 0.5, 2), rng.uniform(-2, 2, 2), np.zeros(2))
+        yield State(q, dq), ref
+
+
+@pytest.mark.parametrize("name", ALL)
+def test_interface_torque_limits_and_determinism(methods, name):
+    m = methods[name]
+    for st, ref in _states():
+        c1 = m.step(st, ref)
+        c2 = m.step(st, ref)
+        assert isinstance(c1, Command)
+        assert c1.tau.shape == (2,) and np.all(np.isfinite(c1.tau))
+        assert np.all(np.abs(c1.tau) <= np.array(PAPER_HIGH.tau_max) * (1 + 1e-12))
+        assert np.allclose(c1.tau, c2.tau, rtol=0, atol=1e-9), "same input, same output"
+        assert int(c1.mode) in (0, 1, 2)
+
+
+@pytest.mark.parametrize("name", ALL)
+def test_non_finite_input_is_mode_3(methods, name):
+    c = methods[name].step(State(np.array([math.nan, 0.0]), np.zeros(2)),
+                           Reference(np.zeros(2), np.zeros(2), np.zeros(2)))
+    assert c.mode == Mode.BAD_INPUT and np.all(c.tau == 0.0)
+
+
+@pytest.mark.parametrize("name", ALL)
+def test_far_from_limits_every_method_passes_the_nominal(methods, name):
+    m = methods[name]
+    st = State(np.array([0.1, -0.2]), np.array([0.3, 0.1]))
+    ref = Reference(np.array([0.11, -0.19]), np.array([0.3, 0.1]), np.zeros(2))
+    nominal = methods["none"].step(st, ref).tau
+    assert np.allclose(m.step(st, ref).tau, nominal, atol=2e-4), name
+
+
+# A state found by search (tests keep it pinned): with a weak joint 2 the torque needed
+# along the stop peaks between the sampled points.
+CEX_LIMITS = Limits(tau_max=(2.5, 0.08))
+CEX_Q = np.array([0.857, 0.9346])
+CEX_V = np.array([2.254, -0.351])
+
+
+def test_sampled_foil_certifies_a_state_whose_stop_needs_more_than_tau_max():
+    g = make_method("sampled", PAPER_ARM, CEX_LIMITS, 1e-3)
+    i = make_method("interval", PAPER_ARM, CEX_LIMITS, 1e-3)
+    q, v = CEX_Q, CEX_V
+    assert g.P[P_SAMPLES] == 5
+    assert sampled_point(g.P, q[0], q[1], v[0], v[1])                 # 5 samples: "valid"
+    worst = sampled_path_torque(TwoLinkArm(PAPER_ARM), g.P, q, v, n=6000)
+    assert worst[1] > CEX_LIMITS.tau_max[1] * 1.02                     # truly needs > τ_max
+    assert certify_state(i.P, q[0], q[0], q[1], q[1], v[0], v[0], v[1], v[1]) != 1  # refused
+
+
+def test_on_the_plant_the_sampled_stop_cannot_be_followed():
+    """Drive the plant along the stop the foil accepted, torques clipped to τ_max: it needs
+    more than the actuator has, saturates, and leaves its certified path."""
+    arm = TwoLinkArm(PAPER_ARM)
+    g = make_method("sampled", PAPER_ARM, CEX_LIMITS, 1e-3)
+    tgt, e, lam = path_params(g.P, CEX_Q, CEX_V)
+    tmax = np.array(CEX_LIMITS.tau_max)
+    q, v = CEX_Q.copy(), CEX_V.copy()
+    h = 1e-4
+    sat = 0
+    dev = 0.0
+    for k in range(int(2.0 / h)):
+        t = k * h
+        rho = np.exp(-lam * t)
+        q_path = tgt - np.sign(CEX_V) * rho * e
+        tau = arm.inverse_dynamics(q, v, lam * lam * (tgt - q) - 2 * lam * v)
+        sat += int(np.any(np.abs(tau) > tmax))
+        tau = np.clip(tau, -tmax, tmax)
+        q1, q2, v1, v2, *_ = zoh_step(arm.m, *q, *v, *tau, h, 1)
+        q, v = np.array([q1, q2]), np.array([v1, v2])
+        dev = max(dev, float(np.max(np.abs(q - tgt + np.sign(CEX_V) * np.exp(-lam * (t + h)) * e))))
+    assert sat > 100, "the stop demands more torque than the actuator has"
+    assert dev > 1e-3, "so the plant leaves the path the foil certified"
+
+
+def test_qp_matches_direct_solver_and_satisfies_kkt():
+    """cvxpy (Clarabel) and OSQP solve the same QP: same torque; and the cvxpy optimum
+    satisfies stationarity with the reported duals."""
+    cv = make_method("qp", PAPER_ARM, PAPER_HIGH, 1e-3)
+    dr = make_method("qp-direct", PAPER_ARM, PAPER_HIGH, 1e-3)
+    n_active = 0
+    for st, ref in _states(40, seed=5):
+        a = cv.step(st, ref)
+        b = dr.step(st, ref)
+        assert np.allclose(a.tau, b.tau, atol=2e-4), (a.tau, b.tau)
+        # KKT: stationarity of the Lagrangian in τ, complementary slackness, dual feasibility.
+        prob = cv.prob
+        assert prob.status == "optimal"
+        for c in prob.constraints:
+            assert np.all(np.asarray(c.dual_value) >= -1e-7)
+            viol = np.asarray(c.violation())
+            assert np.all(viol <= 1e-6)
+            assert abs(float(np.sum(np.asarray(c.dual_value) * np.asarray(c.residual if hasattr(c, "residual") else 0)))) < 1e-5
+        n_active += int(np.any(np.abs(cv.s.value) > 1e-6))
+    assert n_active > 0, "some test states must make the penalties active"
+
+
+def test_qp_weights_trade_safety_against_tracking():
+    """Larger penalty weights shrink the slack the optimum accepts."""
+    cv = make_method("qp", PAPER_ARM, PAPER_HIGH, 1e-3)
+    # The nominal would exceed the braking bound; full braking would not: a real trade-off.
+    st = State(np.array([1.9, 0.0]), np.array([1.6, 0.0]))
+    ref = Reference(np.array([2.6, 0.0]), np.array([2.0, 0.0]), np.zeros(2))
+    slack = []
+    for w in (1.0, 10.0, 1000.0):
+        cv.set_weights(w_pos=w, w_vel=w, w_stop=w)
+        cv.step(st, ref)
+        assert cv.prob.status == "optimal"
+        slack.append(float(np.sum(cv.s.value ** 2)))
+    assert slack[0] > slack[1] > slack[2]
+
+
+def test_cbf_reports_fallback_when_infeasible():
+    m = make_method("cbf", PAPER_ARM, PAPER_HIGH, 1e-3)
+    # Just below the limit at full speed: the barrier and the position row cannot both hold.
+    c = m.step(State(np.array([PAPER_HIGH.q_max[0] - 1e-4, 0.0]), np.array([3.0, 0.0])),
+               Reference(np.array([2.5, 0.0]), np.zeros(2), np.zeros(2)))
+    assert c.mode == Mode.FALLBACK
+    assert np.all(np.abs(c.tau) <= np.array(PAPER_HIGH.tau_max))
