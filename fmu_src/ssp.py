@@ -1,0 +1,54 @@
+"""Run ``armguard.ssp`` with fmpy's SSP master (Jacobi: every FMU steps on the values of
+the previous communication point, so the torque reaches the arm one step late).
+
+What fmpy does, stated (and tested) rather than assumed:
+
+- every connector starts at 0.0, so at t = 0 the guard sees q = dq = 0 and a zero
+  reference, not the arm's initial state; its first torque is computed for that state;
+- outputs are read after each ``doStep``, so a result row stamped ``t`` holds the values
+  at ``t + δt``;
+- parameter bindings of the SSD are not applied by ``simulate_ssp``; the guard's
+  ``delay_steps`` comes from the SSP's own ``resources/guard.ssv`` passed explicitly.
+"""
+from __future__ import annotations
+
+import zipfile
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["guard_parameter_set", "run_ssp_fmpy", "SSPResult"]
+
+
+def guard_parameter_set(ssp_path):
+    """The SSP's guard.ssv as an fmpy ParameterSet, names prefixed with the component."""
+    from fmpy.ssp.ssd import read_ssv
+    ps = read_ssv(str(ssp_path), resource="resources/guard.ssv")
+    for p in ps.parameters:
+        if not p.name.startswith("guard."):
+            p.name = "guard." + p.name
+    return ps
+
+
+class SSPResult:
+    """fmpy's result array with the time column corrected to the values' own time."""
+
+    def __init__(self, rows: np.ndarray, dt: float):
+        self.raw = rows
+        self.dt = dt
+        self.t = rows["time"] + dt
+
+    def __getitem__(self, name):
+        return self.raw[name]
+
+    @property
+    def max_violation_rad(self) -> float:
+        return float(np.max(self.raw["arm.violation"]))
+
+
+def run_ssp_fmpy(ssp_path, t_end: float = 5.0, dt: float = 1e-3) -> SSPResult:
+    from fmpy.ssp.simulation import simulate_ssp
+
+    rows = simulate_ssp(str(ssp_path), start_time=0.0, stop_time=t_end, step_size=dt,
+                        parameter_set=guard_parameter_set(ssp_path))
+    return SSPResult(rows, dt)
