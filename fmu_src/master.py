@@ -38,8 +38,29 @@ class FMUInstance:
                              instanceName=instance_name)
         kw = {"loggingOn": logger is not None}
         if logger is not None:
-            kw["callbacks"] = None
+            kw["callbacks"] = self._callbacks(logger)
         self.fmu.instantiate(**kw)
+
+    def _callbacks(self, sink):
+        """FMI callbacks whose logger appends ``(status, category, message)`` to ``sink``."""
+        from ctypes import byref
+
+        from fmpy import calloc, free
+        from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                               fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+        from fmpy.logging import addLoggerProxy
+
+        def log(env, name, status, category, message):
+            dec = (lambda b: b.decode(errors="replace") if b else "")
+            sink.append((int(status), dec(category), dec(message)))
+
+        cb = fmi2CallbackFunctions()
+        cb.logger = fmi2CallbackLoggerTYPE(log)
+        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        addLoggerProxy(byref(cb))
+        self._keep = (cb, log)  # the C side holds raw pointers: keep them alive
+        return cb
 
     def set(self, **values):
         for name, v in values.items():

@@ -11,7 +11,10 @@ own sources (the 0.6.9 sdist, the last that ships them) with:
 1. the holder heap-allocated and never destroyed (no static destructor, the unload hook
    stays valid);
 2. ``setup_experiment`` called with ``(start, stop, tolerance)``, the signature of the
-   pythonfmu 0.7 Python side that the FMUs embed.
+   pythonfmu 0.7 Python side that the FMUs embed;
+3. an exception from ``exit_initialization_mode`` (bad parameters) returns ``fmi2Error``
+   with the instance intact, instead of ``fmi2Fatal`` with its Python object torn down
+   (which made a later ``fmi2FreeInstance`` crash the host).
 
 The build needs pip (for the sdist), cmake, g++ and the Python headers; it runs once and is
 cached under ``~/.cache/armguard/wrapper``. If it cannot be built, the stock wrapper is used
@@ -31,7 +34,7 @@ import warnings
 from pathlib import Path
 
 SDIST = "pythonfmu==0.6.9"
-PATCH_ID = "armguard-1"
+PATCH_ID = "armguard-2"
 
 __all__ = ["patched_wrapper", "patch_sources"]
 
@@ -59,6 +62,23 @@ def patch_sources(src: Path) -> None:
                   "            PyObject* pyTol = tolerance ? PyFloat_FromDouble(*tolerance) : (Py_INCREF(Py_None), Py_None);\n"
                   '            auto f = PyObject_CallMethod(pInstance_, "setup_experiment", "(dOO)", startTime, pyStop, pyTol);\n'
                   "            Py_DECREF(pyStop);\n            Py_DECREF(pyTol);")
+    old_exit = ('auto f = PyObject_CallMethod(pInstance_, "exit_initialization_mode", nullptr);\n'
+                '            if (f == nullptr) {\n'
+                '                handle_py_exception("[exitInitializationMode] PyObject_CallMethod", gilState);\n'
+                '            }')
+    if old_exit not in s:
+        raise RuntimeError("unexpected wrapper source: exit_initialization_mode call not found")
+    s = s.replace(old_exit,
+                  'auto f = PyObject_CallMethod(pInstance_, "exit_initialization_mode", nullptr);\n'
+                  '            if (f == nullptr) {\n'
+                  '                // armguard: bad parameters are an fmi2Error, the instance stays valid\n'
+                  '                PyErr_Clear();\n'
+                  '                clearLogBuffer();\n'
+                  '                PyGILState_Release(gilState);\n'
+                  '                throw std::runtime_error("exit_initialization_mode failed (see the log)");\n'
+                  '            }')
+    if "#include <stdexcept>" not in s:
+        s = "#include <stdexcept>\n" + s
     f.write_text(s)
 
 

@@ -1,0 +1,269 @@
+"""The FMUs: conformity, equivalence with the Python runner, SSP under fmpy and libcosim,
+a plain-C host, bad inputs, many instances, FMU state, clean exit."""
+import math
+import os
+import shutil
+import subprocess
+import sys
+import sysconfig
+import zipfile
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from bench.runner import run
+from bench.scenarios import get_scenario
+from fmu_src.build import build_all
+from fmu_src.check import fmutool_check, validate
+from fmu_src.master import FMUInstance, run_fmus
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+@pytest.fixture(scope="session")
+def fmu_dir(tmp_path_factory):
+    d = tmp_path_factory.mktemp("fmu")
+    build_all(d)
+    return d
+
+
+@pytest.mark.parametrize("name", ["ArmGuard", "TwoLinkArm", "Reference"])
+def test_fmus_validate_and_carry_units_and_docs(fmu_dir, name):
+    p = fmu_dir / f"{name}.fmu"
+    assert validate(p) == []
+    ft = fmutool_check(p)
+    if ft is not None:
+        assert ft == []
+    from fmpy import read_model_description
+    md = read_model_description(str(p))
+    assert md.defaultExperiment.stopTime == "5.0" and float(md.defaultExperiment.stepSize) == 0.001
+    for v in md.modelVariables:
+        assert v.description, v.name
+        if v.type == "Real" and not v.name.startswith(("paper_", "sine_", "ramp_", "multisine_")):
+            assert v.unit, f"{name}.{v.name} has no unit"
+        if v.causality == "output":
+            assert v.initial == "exact"
+    with zipfile.ZipFile(p) as z:
+        names = z.namelist()
+        assert "documentation/index.html" in names
+        assert any(n.startswith("resources/guard/") for n in names)
+
+
+def test_fmu_contract_variable_names(fmu_dir):
+    from fmpy import read_model_description
+    g = {v.name: v for v in read_model_description(str(fmu_dir / "ArmGuard.fmu")).modelVariables}
+    for n in ("q1 q2 dq1 dq2 q1_ref q2_ref dq1_ref dq2_ref ddq1_ref ddq2_ref tau1_nom tau2_nom".split()):
+        assert g[n].causality == "input"
+    for n in ("tau1", "tau2", "mode", "boxes"):
+        assert g[n].causality == "output"
+    assert g["mode"].type == "Integer" and g["use_nominal_input"].type == "Boolean"
+    for n in ("m1 m2 l1 l2 lc1 lc2 I1 I2 g q1_min q1_max q2_min q2_max tau1_max tau2_max v1_max v2_max "
+              "kp kv eps margin delay_steps".split()):
+        assert g[n].causality == "parameter", n
+    a = {v.name: v for v in read_model_description(str(fmu_dir / "TwoLinkArm.fmu")).modelVariables}
+    for n in ("q1", "q2", "dq1", "dq2", "x", "y", "violation"):
+        assert a[n].causality == "output"
+    for n in ("q1_0", "q2_0", "dq1_0", "dq2_0"):
+        assert a[n].causality == "parameter"
+
+
+@pytest.mark.parametrize("name,dt", [("paper-high", 1e-3), ("paper-low", 1e-3), ("paper-high", 5e-3)])
+def test_fmpy_master_matches_python_runner(fmu_dir, name, dt):
+    sc = get_scenario(name, dt)
+    tf = run_fmus(sc, fmu_dir=fmu_dir)
+    tp = run(sc, "interval").trace
+    assert np.max(np.abs(tf.q - tp.q)) <= 1e-9
+    assert np.max(np.abs(tf.tau[:-1] - tp.tau[:-1])) <= 1e-9
+    assert tf.metrics().max_violation_rad == 0.0
+
+
+def _ssp_fmpy(fmu_dir, t_end):
+    from fmu_src.ssp import run_ssp_fmpy
+    return run_ssp_fmpy(fmu_dir / "armguard.ssp", t_end, 1e-3)
+
+
+def test_ssp_under_fmpy_is_violation_free_with_delay_compensation(fmu_dir):
+    r = _ssp_fmpy(fmu_dir, 2.0)
+    assert r.max_violation_rad == 0.0
+    assert r["arm.q1"].max() > 2.09, "the run must actually reach the limit"
+    # fmpy starts every connector at 0.0: the guard's first torque is for q = dq = 0, ref = 0.
+    assert r["guard.tau1"][0] == 0.0 and r["guard.tau2"][0] == 0.0
+
+
+def test_libcosim_runs_the_ssp_and_differs_from_fmpy_only_by_initialization(fmu_dir):
+    pytest.importorskip("libcosimpy", reason="libcosimpy (extra 'hosts') not installed")
+    from fmu_src.cosim import run_ssp_libcosim
+    from guard import GuardParams, IntervalGuard, Reference, State
+
+    c = run_ssp_libcosim(fmu_dir / "armguard.ssp", 2.0, 1e-3)
+    f = _ssp_fmpy(fmu_dir, 2.0)
+    assert c.max_violation_rad == 0.0
+    # libcosim initializes the guard's inputs from the connected outputs: its first torque
+    # is the guard's answer for the arm's true initial state.
+    sc = get_scenario("paper-high")
+    g = IntervalGuard(sc.model, sc.limits, 1e-3, GuardParams(delay_steps=1, kv=40.0))
+    r0 = sc.reference(0.0)
+    first = g.step(State(np.array(sc.q0), np.array(sc.dq0)), Reference(*r0)).tau
+    assert np.allclose([c["guard.tau1"][0], c["guard.tau2"][0]], first, atol=1e-12)
+    assert f["guard.tau1"][0] == 0.0 != c["guard.tau1"][0]
+    n = len(c.t)
+    d = np.abs(c["arm.q1"] - f["arm.q1"][:n])
+    # identical until that first torque reaches the arm (step 2), then a small drift
+    assert d[0] == 0.0 and 0.0 < d.max() < 1e-2
+
+
+def _c_host(tmp_path):
+    cc = shutil.which("cc") or shutil.which("gcc")
+    cfg = Path(sysconfig.get_config_var("BINDIR") or "") / "python3-config"
+    libdir = sysconfig.get_config_var("LIBDIR")
+    if not cc or not cfg.exists() or not libdir or not list(Path(libdir).glob("libpython3*.so*")):
+        pytest.skip("no C compiler or no shared libpython here")
+    src = ROOT / "tools" / "c_host"
+    exe = tmp_path / "host"
+    r = subprocess.run(["make", "-C", str(src), f"PYCONFIG={cfg}", "host"], capture_output=True, text=True)
+    if r.returncode != 0:
+        pytest.skip(f"could not build the C host: {r.stderr[-300:]}")
+    shutil.move(str(src / "host"), exe)
+    return exe
+
+
+def test_plain_c_host_matches_the_fmpy_master_and_exits_cleanly(fmu_dir, tmp_path):
+    exe = _c_host(tmp_path)
+    dirs = {}
+    for n in ("ArmGuard", "TwoLinkArm"):
+        dirs[n] = tmp_path / n
+        with zipfile.ZipFile(fmu_dir / f"{n}.fmu") as z:
+            z.extractall(dirs[n])
+    out = tmp_path / "host.csv"
+    env = dict(os.environ, PYTHONEXECUTABLE=sys.executable)
+    r = subprocess.run([str(exe), str(dirs["ArmGuard"]), str(dirs["TwoLinkArm"]), str(out), "5", "0.001"],
+                       env=env, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    data = np.genfromtxt(out, delimiter=",", names=True)
+    tr = run_fmus(get_scenario("paper-high", 1e-3), fmu_dir=fmu_dir)
+    assert len(data) == len(tr.t)
+    assert np.max(np.abs(np.column_stack([data["q1"], data["q2"]]) - tr.q)) <= 1e-9
+    assert np.max(data["violation"]) == 0.0
+
+
+def _guard(fmu_dir, name="g", log=None, **pars):
+    g = FMUInstance(fmu_dir / "ArmGuard.fmu", name, logger=log)
+    g.set(**pars)
+    g.initialize(0.0, 1.0)
+    return g
+
+
+@pytest.mark.parametrize("inputs,why", [
+    ({"q1": math.nan}, "non-finite"), ({"dq2": math.inf}, "non-finite"), ({"q2": -math.inf}, "non-finite"),
+    ({"q1": 2.5}, "q1="), ({"q2": -2.6}, "q2="), ({"dq1": 3.5}, "dq1="), ({"q1_ref": math.nan}, "non-finite"),
+])
+def test_bad_inputs_log_a_warning_and_give_mode_3(fmu_dir, inputs, why):
+    log = []
+    g = _guard(fmu_dir, log=log)
+    try:
+        g.set(**inputs)
+        g.fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=1e-3)
+        tau1, tau2 = g.get("tau1", "tau2")
+        assert g.get("mode")[0] == 3
+        assert math.isfinite(tau1) and math.isfinite(tau2) and abs(tau1) <= 2.5 and abs(tau2) <= 1.0
+        assert any(st == 1 and why in msg for st, _, msg in log), log
+        g.set(q1=0.0, q2=0.0, dq1=0.0, dq2=0.0, q1_ref=0.0)      # recovers on good input
+        g.fmu.doStep(currentCommunicationPoint=1e-3, communicationStepSize=1e-3)
+        assert g.get("mode")[0] == 0
+    finally:
+        g.free()
+
+
+@pytest.mark.parametrize("pars", [{"m1": -1.0}, {"l2": 0.0}, {"tau1_max": 0.0}, {"kp": -5.0},
+                                  {"eps": 0.0}, {"I1": math.nan}, {"q1_min": 3.0}])
+def test_bad_parameters_fail_initialization_with_an_error_status(fmu_dir, pars):
+    from fmpy.fmi1 import FMICallException
+    log = []
+    g = FMUInstance(fmu_dir / "ArmGuard.fmu", "bad", logger=log)
+    try:
+        g.set(**pars)
+        with pytest.raises(FMICallException, match=r"status 3 \(error\)"):
+            g.initialize(0.0, 1.0)
+        assert any(st == 3 and "bad parameters" in msg for st, _, msg in log), log
+    finally:
+        g.fmu.freeInstance()
+        shutil.rmtree(g.unzipdir, ignore_errors=True)
+
+
+def test_bad_step_size_and_non_finite_torque_do_not_raise(fmu_dir):
+    log = []
+    a = FMUInstance(fmu_dir / "TwoLinkArm.fmu", "a", logger=log)
+    a.initialize(0.0, 1.0)
+    try:
+        a.set(tau1=math.nan)
+        a.fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=1e-3)
+        assert all(math.isfinite(v) for v in a.get("q1", "q2", "dq1", "dq2"))
+        assert any("non-finite torque" in m for _, _, m in log)
+    finally:
+        a.free()
+
+
+def test_many_instances_reset_and_reinstantiate(fmu_dir):
+    gs = [_guard(fmu_dir, f"g{i}") for i in range(6)]
+    try:
+        for i, g in enumerate(gs):
+            g.set(q1=0.1 * i, q1_ref=0.1 * i + 0.05)
+            g.fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=1e-3)
+        taus = [g.get("tau1")[0] for g in gs]
+        assert len(set(taus)) == len(gs), "each instance answers its own inputs"
+        gs[0].set(q1_ref=1.0)
+        gs[0].fmu.doStep(currentCommunicationPoint=1e-3, communicationStepSize=1e-3)
+        assert gs[1].get("tau1")[0] == taus[1]
+        gs[2].fmu.reset()
+        gs[2].initialize(0.0, 1.0)
+        gs[2].fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=1e-3)
+        assert gs[2].get("mode")[0] in (0, 1)
+    finally:
+        for g in gs:
+            g.free()
+    g = _guard(fmu_dir, "again")
+    g.fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=1e-3)
+    assert g.get("mode")[0] == 0
+    g.free()
+
+
+def test_get_set_and_serialize_fmu_state_of_the_plant(fmu_dir):
+    a = FMUInstance(fmu_dir / "TwoLinkArm.fmu", "a")
+    a.initialize(0.0, 1.0)
+    try:
+        a.set(tau1=0.3, tau2=-0.1)
+        for k in range(50):
+            a.fmu.doStep(currentCommunicationPoint=k * 1e-3, communicationStepSize=1e-3)
+        st = a.fmu.getFMUstate()
+        blob = a.fmu.serializeFMUstate(st)
+        for k in range(50, 80):
+            a.fmu.doStep(currentCommunicationPoint=k * 1e-3, communicationStepSize=1e-3)
+        ref = a.get("q1", "q2", "dq1", "dq2")
+        for restore in (st, a.fmu.deSerializeFMUstate(blob)):
+            a.fmu.setFMUstate(restore)
+            for k in range(50, 80):
+                a.fmu.doStep(currentCommunicationPoint=k * 1e-3, communicationStepSize=1e-3)
+            assert a.get("q1", "q2", "dq1", "dq2") == ref
+        a.fmu.freeFMUstate(st)
+    finally:
+        a.free()
+
+
+PROBE = """
+from fmpy import simulate_fmu
+r = simulate_fmu({guard!r}, stop_time=0.02, step_size=1e-3, start_values={{"q1": float("nan")}})
+assert r["mode"][-1] == 3
+simulate_fmu({arm!r}, stop_time=0.02, step_size=1e-3)
+"""
+
+
+def test_host_processes_exit_cleanly(fmu_dir, tmp_path):
+    """pythonfmu's stock wrapper aborts ~30% of host processes at exit (issue #228); ours
+    must not: repeated plain-fmpy processes (no armguard import) all exit with status 0."""
+    script = tmp_path / "probe.py"
+    script.write_text(PROBE.format(guard=str(fmu_dir / "ArmGuard.fmu"), arm=str(fmu_dir / "TwoLinkArm.fmu")))
+    codes = [subprocess.run([sys.executable, str(script)], capture_output=True, timeout=300,
+                            cwd=tmp_path).returncode for _ in range(12)]
+    assert codes == [0] * 12, codes
