@@ -209,7 +209,7 @@ def test_many_instances_reset_and_reinstantiate(fmu_dir):
     gs = [_guard(fmu_dir, f"g{i}") for i in range(6)]
     try:
         for i, g in enumerate(gs):
-            g.set(q1=0.1 * i, q1_ref=0.1 * i + 0.05)
+            g.set(q1=0.1 * i, q1_ref=0.1 * i + 0.001 * (i + 1))
             g.fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=1e-3)
         taus = [g.get("tau1")[0] for g in gs]
         assert len(set(taus)) == len(gs), "each instance answers its own inputs"
