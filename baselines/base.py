@@ -10,7 +10,28 @@ from guard.guard import Command, Mode, Reference, State, param_vector, validate_
 from guard.params import ArmParams, Limits
 from guard.search import brake_torque, computed_torque
 
-__all__ = ["Baseline", "conservative_deceleration"]
+__all__ = ["Baseline", "conservative_deceleration", "quiet_solve"]
+
+
+def quiet_solve(solver):
+    """``solver.solve()`` with OSQP's C-level "Polishing not needed" line kept off stdout.
+
+    OSQP prints it with ``printf`` even when ``verbose=False``; only the file descriptor can
+    be silenced. Adaptive ρ is set to a fixed interval by the callers, so that a solve
+    depends on its data only, not on timing (the default scales with setup time)."""
+    import os
+    import sys
+
+    sys.stdout.flush()
+    saved = os.dup(1)
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, 1)
+        return solver.solve(raise_error=False)
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+        os.close(devnull)
 
 
 def conservative_deceleration(arm: ArmParams, limits: Limits, n: int = 73) -> np.ndarray:

@@ -14,7 +14,7 @@ import math
 
 import numpy as np
 
-from .base import Baseline, conservative_deceleration
+from .base import Baseline, conservative_deceleration, quiet_solve
 
 __all__ = ["WeightedQP", "WeightedQPDirect", "acceleration_bounds"]
 
@@ -133,7 +133,7 @@ class WeightedQPDirect(_QPBase):
         self.solver = osqp.OSQP()
         self.solver.setup(P=sp.diags(self._Pdiag, format="csc"), q=np.zeros(8), A=Acsc,
                           l=-np.ones(20), u=np.ones(20), verbose=False, eps_abs=1e-9,
-                          eps_rel=1e-9, polishing=True, max_iter=20000)
+                          eps_rel=1e-9, polishing=True, adaptive_rho_interval=25, max_iter=20000)
 
     @staticmethod
     def _csc_positions(A):
@@ -162,7 +162,7 @@ class WeightedQPDirect(_QPBase):
         qv = np.zeros(8)
         qv[0:2] = -2.0 * a_nom
         self.solver.update(q=qv, l=l, u=u, Ax=A[self._rows, self._cols])
-        res = self.solver.solve(raise_error=False)
+        res = quiet_solve(self.solver)
         if res.info.status_val not in (1, 2):  # solved, solved inaccurate
             from guard.guard import Mode
             from guard.search import brake_torque

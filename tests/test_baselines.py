@@ -9,7 +9,7 @@ from guard import PAPER_ARM, PAPER_HIGH, Command, Limits, Mode, Reference, State
 from guard.certificate import P_SAMPLES, certify_state, sampled_point
 from guard.dynamics import TwoLinkArm, zoh_step
 
-from helpers import path_params, sampled_path_torque
+from helpers import path_params, dense_path_torque
 
 ALL = sorted(METHODS)
 
@@ -75,7 +75,7 @@ def test_sampled_foil_certifies_a_state_whose_stop_needs_more_than_tau_max():
     q, v = CEX_Q, CEX_V
     assert g.P[P_SAMPLES] == 5
     assert sampled_point(g.P, q[0], q[1], v[0], v[1])                 # 5 samples: "valid"
-    worst = sampled_path_torque(TwoLinkArm(PAPER_ARM), g.P, q, v, n=6000)
+    worst = dense_path_torque(TwoLinkArm(PAPER_ARM), g.P, q, v, n=6000)
     assert worst[1] > CEX_LIMITS.tau_max[1] * 1.02                     # truly needs > τ_max
     assert certify_state(i.P, q[0], q[0], q[1], q[1], v[0], v[0], v[1], v[1]) != 1  # refused
 

@@ -9,7 +9,7 @@ from guard import PAPER_ARM, PAPER_HIGH, PAPER_LOW, ArmParams, IntervalGuard, Li
 from guard.certificate import certify_state, path_torque
 from guard.dynamics import TwoLinkArm
 
-from helpers import path_params, plant_stop, sampled_path_torque
+from helpers import path_params, plant_stop, dense_path_torque
 
 ARMS = {"horizontal": PAPER_ARM, "vertical": ArmParams.rods(4.185, 2.854, 0.1605, 0.175, g=9.81)}
 
@@ -65,7 +65,7 @@ def test_certified_states_stop_within_limits(limits, armname):
         if certify_state(P, q[0], q[0], q[1], q[1], v[0], v[0], v[1], v[1]) != 1:
             continue
         n_cert += 1
-        worst = sampled_path_torque(arm, P, q, v, n=1500)
+        worst = dense_path_torque(arm, P, q, v, n=1500)
         assert np.all(worst <= tmax * (1 + 1e-9)), (q, v, worst)
         if n_plant < 6:
             n_plant += 1
@@ -102,7 +102,7 @@ def test_infeasible_boxes_have_no_valid_point(limits):
             past_target = np.any((np.sign(vv) * (tgt - qq) < 0) & (vv != 0))
             if bad_pos or past_target:
                 continue
-            worst = sampled_path_torque(arm, P, qq, vv, n=1500)
+            worst = dense_path_torque(arm, P, qq, vv, n=1500)
             assert np.any(worst > tmax), (qq, vv, worst)
     assert n_inf >= 10
 

@@ -1,0 +1,172 @@
+"""``armguard bench``: every guard × scenario (× control period), in parallel.
+
+Tasks are plain, picklable tuples, so the same code runs in local worker processes
+(``--jobs``, default: the core count) or on a Dask cluster (``--executor dask --scheduler
+ADDRESS``; Dask is imported only then). Results: ``results.json`` (a list of records with
+the metric names of DESIGN §6 plus ``scenario``, ``guard``, ``dt``, ``variant``) and
+``results.csv``; the traces of the 1 ms runs go to ``traces/`` for the report's figures.
+"""
+from __future__ import annotations
+
+import csv
+import json
+import os
+import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .methods import METHODS
+from .scenarios import load_scenarios
+
+__all__ = ["Task", "make_tasks", "run_task", "run_bench", "write_results", "DEFAULT_GUARDS",
+           "QP_WEIGHTS"]
+
+DEFAULT_GUARDS = ("interval", "none", "sampled", "qp", "qp-direct", "cbf", "braking", "viability")
+#: Penalty weights of the QP sweep (all three penalties set alike).
+QP_WEIGHTS = (1.0, 10.0, 100.0, 1e3, 1e4)
+TRACE_EVERY = 5
+#: cvxpy's canonicalization costs ~3.4 ms per step here: the cvxpy QP runs at each scenario's
+#: first control period only; qp-direct (the same QP through OSQP) covers the δt sweeps.
+SLOW = ("qp",)
+
+
+@dataclass(frozen=True)
+class Task:
+    scenario: str
+    dt: float
+    guard: str
+    variant: str = ""
+    options: tuple = ()
+    save_trace: bool = False
+    scenarios_file: str | None = None
+
+
+def make_tasks(scenarios=None, guards=None, scenarios_file=None, quick=False,
+               weight_sweep=True) -> list[Task]:
+    """Every guard on every scenario at each of its control periods (only the first with
+    ``quick``), plus the QP weight sweep on the paper scenarios at 1 ms."""
+    lib = load_scenarios(scenarios_file)
+    names = list(lib) if not scenarios else list(scenarios)
+    for n in names:
+        if n not in lib:
+            raise ValueError(f"--scenarios: unknown scenario {n!r}; choose from {sorted(lib)}")
+    guards = list(guards or DEFAULT_GUARDS)
+    for g in guards:
+        if g not in METHODS:
+            raise ValueError(f"--guards: unknown guard {g!r}; choose from {sorted(METHODS)}")
+    tasks = []
+    for n in names:
+        dts = [s.dt for s in lib[n]][: 1 if quick else None]
+        for dt in dts:
+            for g in guards:
+                if g in SLOW and dt != dts[0]:
+                    continue
+                tasks.append(Task(n, dt, g, save_trace=(dt == dts[0]), scenarios_file=scenarios_file))
+    if weight_sweep and not quick:
+        for n in [x for x in names if x.startswith("paper-")]:
+            for g in [x for x in ("qp-direct",) if x in guards]:
+                for w in QP_WEIGHTS:
+                    opts = (("w_pos", w), ("w_vel", w), ("w_stop", w))
+                    tasks.append(Task(n, lib[n][0].dt, g, f"w={w:g}", opts, scenarios_file=scenarios_file))
+    # Longest first keeps the workers busy to the end.
+    cost = {"qp": 20}
+    tasks.sort(key=lambda t: -cost.get(t.guard, 1) / t.dt)
+    return tasks
+
+
+def run_task(task: Task) -> dict:
+    """Run one task; returns its record (and the downsampled trace when asked)."""
+    import scipy.linalg  # noqa: F401 - see fmu_src/armguard_fmu.py
+
+    from .runner import run
+    from .scenarios import get_scenario
+
+    sc = get_scenario(task.scenario, task.dt, task.scenarios_file)
+    t0 = time.perf_counter()
+    res = run(sc, task.guard, options=dict(task.options))
+    rec = res.record()
+    rec["variant"] = task.variant
+    rec["wall_s"] = time.perf_counter() - t0
+    out = {"record": rec}
+    if task.save_trace:
+        tr = res.trace
+        k = slice(None, None, TRACE_EVERY)
+        out["trace"] = {"t": tr.t[k], "q": tr.q[k], "dq": tr.dq[k], "q_ref": tr.q_ref[k],
+                        "dq_ref": tr.dq_ref[k], "tau": tr.tau[k], "xy": tr.xy[k],
+                        "mode": tr.mode[k], "step_us": tr.step_us.astype(np.float32)}
+    return out
+
+
+def _progress(total):
+    try:
+        from tqdm import tqdm
+        return tqdm(total=total, desc="bench", unit="run", smoothing=0.1)
+    except ImportError:  # pragma: no cover
+        return None
+
+
+def _execute_local(tasks, jobs):
+    bar = _progress(len(tasks))
+    results = []
+    if jobs == 1:
+        for t in tasks:
+            results.append(run_task(t))
+            bar and bar.update()
+    else:
+        with ProcessPoolExecutor(max_workers=jobs) as ex:
+            futs = [ex.submit(run_task, t) for t in tasks]
+            for f in as_completed(futs):
+                results.append(f.result())
+                bar and bar.update()
+    bar and bar.close()
+    return results
+
+
+def _execute_dask(tasks, scheduler):
+    from dask.distributed import Client, as_completed as dask_completed
+
+    bar = _progress(len(tasks))
+    results = []
+    with Client(scheduler) as client:
+        futs = client.map(run_task, tasks, pure=False)
+        for f in dask_completed(futs):
+            results.append(f.result())
+            bar and bar.update()
+    bar and bar.close()
+    return results
+
+
+def write_results(records: list[dict], out: Path) -> None:
+    out.mkdir(parents=True, exist_ok=True)
+    records = sorted(records, key=lambda r: (r["scenario"], r["dt"], r["guard"], r.get("variant", "")))
+    (out / "results.json").write_text(json.dumps(records, indent=1))
+    keys = list(records[0]) if records else []
+    with open(out / "results.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=keys)
+        w.writeheader()
+        w.writerows(records)
+
+
+def run_bench(scenarios=None, guards=None, jobs=None, out=Path("reports"), executor="local",
+              scheduler=None, scenarios_file=None, quick=False) -> list[dict]:
+    tasks = make_tasks(scenarios, guards, scenarios_file, quick)
+    jobs = jobs or os.cpu_count() or 1
+    if executor == "dask":
+        if not scheduler:
+            raise ValueError("--scheduler: a Dask scheduler address is required with --executor dask")
+        results = _execute_dask(tasks, scheduler)
+    else:
+        results = _execute_local(tasks, jobs)
+    out = Path(out)
+    records = [r["record"] for r in results]
+    write_results(records, out)
+    tdir = out / "traces"
+    tdir.mkdir(parents=True, exist_ok=True)
+    for r in results:
+        if "trace" in r:
+            rec = r["record"]
+            np.savez_compressed(tdir / f"{rec['scenario']}__{rec['guard']}.npz", **r["trace"])
+    return records

@@ -1,0 +1,426 @@
+"""``armguard report``: ``reports/index.html`` (self-contained) and ``reports/README.md``.
+
+Reads ``results.json`` and ``traces/`` (from ``armguard bench``) and, when present,
+``fmu.json`` (from ``armguard demo``). Every number on the page comes from those files.
+"""
+from __future__ import annotations
+
+import base64
+import html
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from .figures import _plt, save
+
+__all__ = ["build_report", "headline_rows", "load_results"]
+
+ORDER = ("interval", "sampled", "qp", "qp-direct", "cbf", "braking", "viability", "none")
+COLS = (("max_violation_rad", "max violation [rad]", "{:.3g}"),
+        ("violation_steps", "violating steps", "{:d}"),
+        ("excess_rms_rad", "excess RMS [rad]", "{:.3g}"),
+        ("torque_saturated_steps", "saturated steps", "{:d}"),
+        ("interventions", "interventions", "{:d}"),
+        ("fallbacks", "fallbacks", "{:d}"),
+        ("chatter", "torque flips/s", "{:.1f}"),
+        ("step_us_p50", "p50 [µs]", "{:.1f}"),
+        ("step_us_p99", "p99 [µs]", "{:.1f}"),
+        ("step_us_max", "max [µs]", "{:.0f}"))
+
+
+def load_results(out: Path) -> list[dict]:
+    p = out / "results.json"
+    if not p.exists():
+        raise FileNotFoundError(f"{p} missing: run `armguard bench` first")
+    recs = json.loads(p.read_text())
+    for r in recs:
+        for k, *_ in COLS:
+            if k not in r:
+                raise ValueError(f"{p}: record {r.get('scenario')}/{r.get('guard')} lacks {k!r}")
+    return recs
+
+
+def _fmt(v, f):
+    if isinstance(v, float) and math.isnan(v):
+        return "–"
+    try:
+        return f.format(v)
+    except (ValueError, TypeError):
+        return str(v)
+
+
+def _sort_guards(gs):
+    return sorted(gs, key=lambda g: (ORDER.index(g) if g in ORDER else 99, g))
+
+
+def headline_rows(recs, scenario, dt=1e-3):
+    rows = [r for r in recs if r["scenario"] == scenario and abs(r["dt"] - dt) < 1e-12
+            and not r.get("variant") and r.get("via", "python") == "python"]
+    by = {r["guard"]: r for r in rows}
+    return [by[g] for g in _sort_guards(by)]
+
+
+def _table_md(rows, extra=()):
+    head = ["guard", *[c[1] for c in COLS], *[e[0] for e in extra]]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in rows:
+        cells = [r["guard"] + (f" ({r['variant']})" if r.get("variant") else "")]
+        cells += [_fmt(r[k], f) for k, _, f in COLS]
+        cells += [e[1](r) for e in extra]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def _table_html(rows, extra=()):
+    head = ["guard", *[c[1] for c in COLS], *[e[0] for e in extra]]
+    out = ["<table><tr>" + "".join(f"<th>{html.escape(h)}</th>" for h in head) + "</tr>"]
+    for r in rows:
+        bad = r["max_violation_rad"] > 0
+        cells = [html.escape(r["guard"] + (f" ({r['variant']})" if r.get("variant") else ""))]
+        cells += [_fmt(r[k], f) for k, _, f in COLS]
+        cells += [html.escape(e[1](r)) for e in extra]
+        cls = ' class="bad"' if bad else ""
+        out.append(f"<tr{cls}>" + "".join(f"<td>{c}</td>" for c in cells) + "</tr>")
+    out.append("</table>")
+    return "\n".join(out)
+
+
+def _ratio_extra(rows):
+    ref = {r["guard"]: r for r in rows}
+    g = ref.get("interval")
+    if g is None:
+        return ()
+    return (("p99 vs interval", lambda r: f"{r['step_us_p99'] / g['step_us_p99']:.2g}×"),)
+
+
+def _traces(out: Path, scenario):
+    d = {}
+    for f in sorted((out / "traces").glob(f"{scenario}__*.npz")):
+        d[f.stem.split("__", 1)[1]] = dict(np.load(f))
+    return {g: d[g] for g in _sort_guards(d)}
+
+
+def _fig_paper(out, figdir, scenario, limits_qmax):
+    plt = _plt()
+    tr = _traces(out, scenario)
+    if not tr:
+        return []
+    paths = []
+    first = next(iter(tr.values()))
+    for what, key, ylabel in (("angles", "q", "q{} [rad]"), ("velocities", "dq", "dq{} [rad/s]")):
+        fig, axes = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True)
+        for j, ax in enumerate(axes):
+            ax.plot(first["t"], first[key + "_ref"][:, j], "k-", lw=1.6, label="reference")
+            for g, d in tr.items():
+                ax.plot(d["t"], d[key][:, j], lw=1.0, label=g, ls="-" if g == "interval" else "--")
+            if key == "q":
+                ax.axhline(limits_qmax[j], color="r", ls=":", lw=0.9, label="limit")
+                ax.set_ylim(-1.5, 3.0)
+            ax.set_ylabel(ylabel.format(j + 1))
+            ax.grid(alpha=0.3)
+        axes[0].legend(fontsize=7, ncol=5)
+        axes[1].set_xlabel("t [s]")
+        fig.suptitle(f"{scenario}, δt = 1 ms: joint {what} (paper Fig {4 if key == 'q' else 5})")
+        fig.tight_layout()
+        p = figdir / f"{scenario}_{what}.png"
+        save(fig, p)
+        paths.append(p)
+    fig, ax = plt.subplots(figsize=(6, 5.5))
+    for g, d in tr.items():
+        ax.plot(d["xy"][:, 0], d["xy"][:, 1], lw=1.0, label=g, ls="-" if g == "interval" else "--")
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    ax.set_title(f"{scenario}: end-effector path (paper Fig 6)")
+    fig.tight_layout()
+    p = figdir / f"{scenario}_path.png"
+    save(fig, p)
+    paths.append(p)
+    return paths
+
+
+def _fig_phase(figdir, kp=400.0):
+    """Paper Figs 1–2: critically damped portrait with python-control, the stopping ray."""
+    import control
+
+    from guard.gains import closed_loop
+
+    plt = _plt()
+    cl = closed_loop(kp)
+    fig, ax = plt.subplots(figsize=(6, 5))
+    # gridtype/gridspec set the streamline seeds; the state is (e, ė).
+    control.phase_plane_plot(cl.sys, [-1, 1, -30, 30], ax=ax, plot_separatrices=True,
+                             suppress_warnings=True)
+    e = np.linspace(-1, 1, 10)
+    ax.plot(e, -cl.kv / 2 * e, "r-", lw=2, label=f"ray ė = −(kv/2) e (a1a2), kv = {cl.kv:g}")
+    k2 = 2 * 3.0 / 0.3
+    ax.plot(e[e >= 0], -k2 / 2 * e[e >= 0], "m--", lw=1.5, label="a stopping ray po, k = 2v/e")
+    ax.set_xlim(-1, 1)
+    ax.set_ylim(-30, 30)
+    ax.set_xlabel("e = q_o − q [rad]")
+    ax.set_ylabel("ė [rad/s]")
+    ax.set_title(f"Critically damped closed loop (ζ = {cl.zeta[0]:.3f}, ωn = {cl.wn[0]:g} rad/s)")
+    ax.legend(fontsize=7, loc="upper right")
+    fig.tight_layout()
+    p = figdir / "phase_portrait.png"
+    save(fig, p)
+    return p
+
+
+def _fig_valid_zone(figdir):
+    """Paper Fig 3 in spirit: the valid zone the interval certificate proves vs sampling."""
+    from guard.params import PAPER_ARM, Limits
+
+    from .phase import valid_zone
+
+    plt = _plt()
+    cases = (("paper-low limits (1.0, 0.3) N·m", Limits(tau_max=(1.0, 0.3))),
+             ("weak joint 2 (2.5, 0.08) N·m", Limits(tau_max=(2.5, 0.08))))
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.6))
+    counts = []
+    for ax, (title, lim) in zip(axes, cases):
+        z = valid_zone(PAPER_ARM, lim, q2=0.93, v2=-0.35 if "weak" in title else 0.0, n_e=45, n_v=45)
+        cls = np.zeros(z.interval.shape)
+        cls[z.truth] = 1                         # valid, not proven
+        cls[z.interval] = 2                      # proven by intervals
+        cls[z.sampled & ~z.truth] = 3            # sampling accepts an infeasible stop
+        from matplotlib.colors import ListedColormap
+        cmap = ListedColormap(["#dddddd", "#9ecae1", "#31a354", "#de2d26"])
+        ax.pcolormesh(z.e, z.v, cls, cmap=cmap, vmin=-0.5, vmax=3.5, shading="nearest")
+        ax.set_xlabel("distance e to the stopping target [rad]")
+        ax.set_ylabel("speed toward it [rad/s]")
+        ax.set_title(title, fontsize=9)
+        counts.append((title, int(z.interval.sum()), int(z.truth.sum()), int((z.sampled & ~z.truth).sum()),
+                       int((z.interval & ~z.truth).sum()), z.interval.size))
+    import matplotlib.patches as mp
+    fig.legend(handles=[mp.Patch(color="#31a354", label="certified (interval)"),
+                        mp.Patch(color="#9ecae1", label="valid, not certified"),
+                        mp.Patch(color="#de2d26", label="accepted by 5-point sampling, infeasible"),
+                        mp.Patch(color="#dddddd", label="infeasible")], loc="lower center", ncol=4, fontsize=8)
+    fig.suptitle("Valid zone of joint 1 (joint 2 at q2 = 0.93 rad): certificate vs sampling vs dense truth")
+    fig.tight_layout(rect=(0, 0.08, 1, 1))
+    p = figdir / "valid_zone.png"
+    save(fig, p)
+    return p, counts
+
+
+def _fig_tradeoff(figdir, recs):
+    plt = _plt()
+    rows = [r for r in recs if abs(r["dt"] - 1e-3) < 1e-12 and not r.get("variant")]
+    fig, ax = plt.subplots(figsize=(7, 5))
+    for g in _sort_guards({r["guard"] for r in rows}):
+        rr = [r for r in rows if r["guard"] == g]
+        x = [max(r["excess_rms_rad"], 1e-7) for r in rr]
+        y = [max(r["max_violation_rad"], 1e-9) for r in rr]
+        ax.scatter(x, y, label=g, s=28, marker="o" if g == "interval" else "x")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.axhline(1e-9, color="k", lw=0.6)
+    ax.text(1.2e-7, 1.3e-9, "zero violation (plotted at 1e-9)", fontsize=7)
+    ax.set_xlabel("excess RMS tracking error [rad] (floored at 1e-7)")
+    ax.set_ylabel("max limit violation [rad]")
+    ax.set_title("Safety vs tracking, every scenario at δt = 1 ms")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    p = figdir / "tradeoff.png"
+    save(fig, p)
+    return p
+
+
+def _fig_latency(figdir, out):
+    plt = _plt()
+    data = {}
+    for sc in ("paper-high", "paper-low"):
+        for g, d in _traces(out, sc).items():
+            data.setdefault(g, []).append(d["step_us"])
+    if not data:
+        return None
+    gs = _sort_guards(data)
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    ax.boxplot([np.concatenate(data[g]) for g in gs], whis=(1, 99), showfliers=False)
+    ax.set_xticks(range(1, len(gs) + 1), gs, rotation=20)
+    ax.set_yscale("log")
+    ax.set_ylabel("per-step compute time [µs] (box: quartiles, whiskers: p1–p99)")
+    ax.set_title("Per-step time, paper-high + paper-low at 1 ms, one run, same machine")
+    ax.grid(alpha=0.3, which="both")
+    fig.tight_layout()
+    p = figdir / "latency.png"
+    save(fig, p)
+    return p
+
+
+def _fig_dt(figdir, recs):
+    plt = _plt()
+    fig, axes = plt.subplots(2, 2, figsize=(10, 7), sharex=True)
+    for col, sc in enumerate(("paper-high", "paper-low")):
+        rows = [r for r in recs if r["scenario"] == sc and not r.get("variant")]
+        for g in _sort_guards({r["guard"] for r in rows}):
+            rr = sorted([r for r in rows if r["guard"] == g], key=lambda r: r["dt"])
+            if len(rr) < 2:
+                continue
+            dts = [r["dt"] * 1e3 for r in rr]
+            axes[0, col].plot(dts, [max(r["max_violation_rad"], 1e-9) for r in rr], "o-", label=g)
+            axes[1, col].plot(dts, [max(r["excess_rms_rad"], 1e-7) for r in rr], "o-", label=g)
+        axes[0, col].set_title(sc)
+        for ax in axes[:, col]:
+            ax.set_xscale("log")
+            ax.set_yscale("log")
+            ax.grid(alpha=0.3, which="both")
+        axes[1, col].set_xlabel("δt [ms]")
+    axes[0, 0].set_ylabel("max violation [rad] (0 at 1e-9)")
+    axes[1, 0].set_ylabel("excess RMS [rad]")
+    axes[0, 1].legend(fontsize=7)
+    fig.suptitle("Control-period sweep")
+    fig.tight_layout()
+    p = figdir / "dt_sweep.png"
+    save(fig, p)
+    return p
+
+
+def _fig_weights(figdir, recs):
+    rows = [r for r in recs if r.get("variant", "").startswith("w=")]
+    if not rows:
+        return None
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    for sc in sorted({r["scenario"] for r in rows}):
+        rr = sorted([r for r in rows if r["scenario"] == sc], key=lambda r: float(r["variant"][2:]))
+        w = [float(r["variant"][2:]) for r in rr]
+        ax.plot(w, [max(r["max_violation_rad"], 1e-9) for r in rr], "o-", label=f"{sc}: max violation")
+        ax.plot(w, [max(r["excess_rms_rad"], 1e-7) for r in rr], "s--", label=f"{sc}: excess RMS")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("penalty weight (position, velocity, stopping distance alike)")
+    ax.set_ylabel("[rad]")
+    ax.set_title("Weighted-cost QP (qp-direct): weights trade safety against tracking")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    p = figdir / "qp_weights.png"
+    save(fig, p)
+    return p
+
+
+ASSUMPTIONS = """\
+- Plant: planar rigid two-link arm of DESIGN §1, links as uniform slender rods (lci = li/2,
+  Ii = mi li²/12; the paper gives only masses and lengths), horizontal (g = 0) unless the
+  scenario says otherwise. Integrated with RK4 sub-steps of ≤ 0.1 ms under a zero-order-hold
+  torque clipped to the actuator limits; violations are measured on the sub-step grid.
+- Control period δt = 1 ms unless stated; Gauss–Seidel (the torque computed at t acts over
+  [t, t+δt]). All methods share the computed-torque law (kp = 400 1/s², kv = 40 1/s,
+  critically damped, checked with `control.damp`) and the same model (exact, except the
+  `mismatch` scenario, where the plant is 5 % heavier; the certificate then proves nothing).
+- Per-step times are wall-clock around each method's `step()` call in Python, measured in
+  one run on this shared 2-core machine (numba kernels compiled before timing). Ratios are
+  taken within one run. They are noisy; compare orders of magnitude.
+- Chatter counts torque sign changes per second (each joint, ignoring |τ| below 1 % of τ_max).
+"""
+
+
+def _img(p: Path) -> str:
+    return "data:image/png;base64," + base64.b64encode(p.read_bytes()).decode()
+
+
+def build_report(out: Path = Path("reports"), valid_zone: bool = True) -> list[Path]:
+    out = Path(out)
+    recs = load_results(out)
+    figdir = out / "figures"
+    figdir.mkdir(parents=True, exist_ok=True)
+    from guard.params import PAPER_HIGH
+
+    figs = []  # (title, path, caption)
+    for sc in ("paper-high", "paper-low"):
+        for p in _fig_paper(out, figdir, sc, PAPER_HIGH.q_max):
+            figs.append((f"{sc}: {p.stem.split('_')[-1]}", p, ""))
+    figs.append(("Phase portrait", _fig_phase(figdir),
+                 "python-control's phase_plane_plot of ë + kv ė + kp e = 0; every state on a ray "
+                 "ė = −(k/2)e reaches the limit along it without overshoot."))
+    vz_counts = []
+    if valid_zone:
+        p, vz_counts = _fig_valid_zone(figdir)
+        figs.append(("Valid zone", p, "Green: proven by the interval certificate. Red: accepted by "
+                     "5-point sampling although the dense path needs more than τ_max."))
+    figs.append(("Safety vs tracking", _fig_tradeoff(figdir, recs), ""))
+    for title, p in (("Latency", _fig_latency(figdir, out)), ("δt sweep", _fig_dt(figdir, recs)),
+                     ("QP weight sweep", _fig_weights(figdir, recs))):
+        if p is not None:
+            figs.append((title, p, ""))
+
+    fmu = json.loads((out / "fmu.json").read_text()) if (out / "fmu.json").exists() else None
+    scen = sorted({r["scenario"] for r in recs})
+    md = ["# armguard benchmark report", "",
+          "Generated by `armguard report` from `results.json` (every number below comes from it).", ""]
+    h = ["<!DOCTYPE html><html><head><meta charset='utf-8'><title>armguard report</title><style>",
+         "body{font-family:system-ui,sans-serif;max-width:1150px;margin:1.5em auto;padding:0 1em;color:#222}",
+         "table{border-collapse:collapse;font-size:12px;margin:0.5em 0 1.5em}td,th{border:1px solid #ccc;padding:2px 6px;text-align:right}",
+         "th{background:#f0f0f0}td:first-child{text-align:left}tr.bad td{background:#fde0dd}",
+         "img{max-width:100%;border:1px solid #eee}figure{margin:1em 0}figcaption{font-size:12px;color:#555}",
+         "code{background:#f6f6f6}</style></head><body>",
+         "<h1>armguard benchmark report</h1>",
+         "<p>Interval-analysis joint-limit guard (<code>interval</code>) against the methods people use "
+         "instead, on the same plant and runner. Rows with a limit violation are shaded red.</p>"]
+    for sc in ("paper-high", "paper-low"):
+        rows = headline_rows(recs, sc)
+        if rows:
+            ex = _ratio_extra(rows)
+            md += [f"## Headline: {sc} at δt = 1 ms", "", _table_md(rows, ex), ""]
+            h += [f"<h2>Headline: {html.escape(sc)} at δt = 1 ms</h2>", _table_html(rows, ex)]
+    if fmu:
+        md += ["## Through the FMUs (fmpy)", ""]
+        h += ["<h2>Through the FMUs (fmpy)</h2><ul>"]
+        for k, v in fmu.items():
+            md.append(f"- {k}: {v}")
+            h.append(f"<li>{html.escape(k)}: {html.escape(str(v))}</li>")
+        h.append("</ul>")
+        md.append("")
+    md += ["## Every scenario at its first control period", ""]
+    h += ["<h2>Every scenario at its first control period</h2>"]
+    for sc in scen:
+        dts = sorted({r["dt"] for r in recs if r["scenario"] == sc})
+        rows = headline_rows(recs, sc, dts[0])
+        viol = [r["guard"] for r in rows if r["max_violation_rad"] > 0]
+        note = ("violated: " + ", ".join(f"{r['guard']} ({r['max_violation_rad']:.2g} rad)"
+                                         for r in rows if r["max_violation_rad"] > 0)) if viol else "no method violated a limit"
+        md += [f"### {sc} (δt = {dts[0] * 1e3:g} ms) — {note}", "", _table_md(rows), ""]
+        h += [f"<h3>{html.escape(sc)} (δt = {dts[0] * 1e3:g} ms)</h3><p>{html.escape(note)}</p>", _table_html(rows)]
+    sweep = [r for r in recs if r["scenario"].startswith("paper-") and not r.get("variant") and r["dt"] > 1.5e-3]
+    if sweep:
+        md += ["## Control-period sweep (paper scenarios)", ""]
+        h += ["<h2>Control-period sweep (paper scenarios)</h2>"]
+        for sc in ("paper-high", "paper-low"):
+            for dt in sorted({r["dt"] for r in sweep if r["scenario"] == sc}):
+                rows = headline_rows(recs, sc, dt)
+                md += [f"### {sc} at δt = {dt * 1e3:g} ms", "", _table_md(rows), ""]
+                h += [f"<h3>{html.escape(sc)} at δt = {dt * 1e3:g} ms</h3>", _table_html(rows)]
+    wrows = [r for r in recs if r.get("variant")]
+    if wrows:
+        md += ["## QP weight sweep", "", _table_md(sorted(wrows, key=lambda r: (r["scenario"], float(r["variant"][2:])))), ""]
+        h += ["<h2>QP weight sweep</h2>", _table_html(sorted(wrows, key=lambda r: (r["scenario"], float(r["variant"][2:]))))]
+    if vz_counts:
+        md += ["## Valid zone: certificate vs sampling", ""]
+        h += ["<h2>Valid zone: certificate vs sampling</h2><ul>"]
+        for title, ni, nt, ns_bad, ni_bad, n in vz_counts:
+            line = (f"{title}: {n} states; truly valid {nt}; certified {ni} "
+                    f"(certified but invalid: {ni_bad}); sampling accepts {ns_bad} infeasible ones")
+            md.append(f"- {line}")
+            h.append(f"<li>{html.escape(line)}</li>")
+        h.append("</ul>")
+        md.append("")
+    md += ["## Figures", ""]
+    h.append("<h2>Figures</h2>")
+    for title, p, cap in figs:
+        md += [f"### {title}", "", f"![{title}](figures/{p.name})", "", cap, ""]
+        h.append(f"<figure><img src='{_img(p)}' alt='{html.escape(title)}'><figcaption>"
+                 f"{html.escape(title)}. {html.escape(cap)}</figcaption></figure>")
+    md += ["## Assumptions", "", ASSUMPTIONS]
+    h += ["<h2>Assumptions</h2><ul>"] + [f"<li>{html.escape(line[2:])}</li>" for line in
+                                         ASSUMPTIONS.replace("\n  ", " ").splitlines() if line.startswith("- ")]
+    h += ["</ul></body></html>"]
+    (out / "README.md").write_text("\n".join(md))
+    (out / "index.html").write_text("\n".join(h))
+    return [out / "index.html", out / "README.md", *[p for _, p, _ in figs]]
