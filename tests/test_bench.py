@@ -1,0 +1,211 @@
+"""Scenarios as data, metrics with known answers, the benchmark (local and Dask), the report."""
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from bench.bench import make_tasks, run_bench
+from bench.cli import main as cli
+from bench.report import build_report, load_results
+from bench.scenarios import ScenarioError, load_scenarios
+from guard.metrics import compute_metrics, torque_sign_flips
+
+TINY = """
+[defaults]
+arm = { m1 = 4.185, m2 = 2.854, l1 = 0.1605, l2 = 0.175 }
+limits = { tau_max = [2.5, 1.0], q_min = [-2.0943951023931953, -2.0943951023931953], q_max = [2.0943951023931953, 2.0943951023931953], v_max = [3.0, 3.0] }
+t_end = 0.4
+
+[scenario.paper-high]
+description = "short paper-high"
+reference = { profile = "paper", q0 = [1.3, 1.2] }
+dt = [0.001, 0.005]
+
+[scenario.lower]
+description = "short lower-limit ramp"
+reference = { profile = "ramp", q0 = [-1.7, -1.8], rate = [-2.0, -1.5], t_hold = 1.0 }
+"""
+
+
+def test_library_loads_and_covers_the_required_scenarios():
+    lib = load_scenarios()
+    for name in ("paper-high", "paper-low", "lower-limits", "both-fast", "sine", "random-1",
+                 "vertical", "mismatch", "noise"):
+        assert name in lib and lib[name][0].description
+    assert [s.dt for s in lib["paper-high"]] == [0.001, 0.002, 0.005, 0.01, 0.02]
+    assert lib["vertical"][0].arm.g == 9.81 and lib["paper-low"][0].limits.tau_max == (1.0, 0.3)
+    assert lib["mismatch"][0].model.m1 != lib["mismatch"][0].arm.m1
+    assert lib["noise"][0].noise_std > 0
+    for name, scs in lib.items():      # references stay within the speed limits
+        sc = scs[0]
+        v = np.array([sc.reference(t)[1] for t in np.arange(0, sc.t_end, 0.01)])
+        assert np.all(np.abs(v) <= np.array(sc.limits.v_max)), name
+    r1, r2 = lib["random-1"][0].reference, lib["random-2"][0].reference
+    assert not np.allclose(r1(0.7)[0], r2(0.7)[0]), "seeds give different references"
+    assert np.allclose(r1(0.7)[0], lib["random-1"][0].reference(0.7)[0]), "and are reproducible"
+
+
+@pytest.mark.parametrize("patch,field", [
+    ("reference = { profile = \"warp\" }", "reference"),
+    ("reference = { profile = \"paper\", speed = 3 }", "speed"),
+    ("reference = { profile = \"paper\" }\ndt = -0.001", "dt"),
+    ("reference = { profile = \"paper\" }\nlimits = { tau_max = [2.5] }", "tau_max"),
+    ("reference = { profile = \"paper\" }\nlimits = { tau_max = [2.5, -1.0] }", "tau_max"),
+    ("reference = { profile = \"paper\" }\narm = { m1 = \"heavy\" }", "m1"),
+    ("reference = { profile = \"paper\" }\nwobble = 1", "wobble"),
+    ("reference = { profile = \"paper\" }\nseed = 1.5", "seed"),
+    ("reference = { profile = \"paper\" }\nnoise_std = -1", "noise_std"),
+])
+def test_bad_scenario_files_name_the_field(tmp_path, patch, field):
+    f = tmp_path / "s.toml"
+    f.write_text(TINY.split("[scenario.paper-high]")[0] + "[scenario.x]\n" + patch + "\n")
+    with pytest.raises(ScenarioError, match=field):
+        load_scenarios(f)
+
+
+def test_not_toml_is_a_clear_error(tmp_path):
+    f = tmp_path / "s.toml"
+    f.write_text("[scenario.x\n")
+    with pytest.raises(ScenarioError, match="not valid TOML"):
+        load_scenarios(f)
+
+
+def test_metrics_on_a_hand_made_trace():
+    t = np.arange(5) * 0.25                      # 1 s
+    q = np.array([[0.0, 0.0], [1.0, 0.0], [2.2, 0.0], [2.0, -2.5], [1.0, 0.0]])
+    qd = np.array([[0.0, 0.0], [1.0, 0.0], [3.0, 0.0], [3.0, -3.0], [1.0, 0.0]])
+    tau = np.array([[1.0, 0.1], [-1.0, 0.1], [1.0, -0.1], [0.005, 0.1], [np.nan, np.nan]])
+    raw = np.array([[3.0, 0.1], [-1.0, 0.1], [1.0, -0.1], [0.005, 0.1], [np.nan, np.nan]])
+    mode = np.array([0, 1, 2, 0, -1])
+    vio = np.array([0.0, 0.0, 0.2, 0.4, 0.0])
+    m = compute_metrics(t, q, qd, tau, raw, mode, np.array([1.0, 2.0, 3.0, 100.0]), vio,
+                        (-2.0, -2.0), (2.0, 2.0), (2.5, 1.0))
+    assert m.max_violation_rad == 0.4 and m.violation_steps == 2
+    assert m.min_clearance_rad == pytest.approx(-0.5)
+    err = qd - q
+    assert m.rms_error_rad == pytest.approx(np.sqrt(np.mean(err ** 2)))
+    floor = np.sqrt(np.mean((qd - np.clip(qd, -2, 2)) ** 2))
+    assert m.floor_rms_rad == pytest.approx(floor) and m.excess_rms_rad == pytest.approx(m.rms_error_rad - floor)
+    assert m.torque_saturated_steps == 1 and m.interventions == 2 and m.fallbacks == 1
+    # joint 1 flips +,-,+ (0.005 is below 1 % of 2.5 and ignored): 2; joint 2: +,+,-,+: 2
+    assert torque_sign_flips(tau, (2.5, 1.0)) == 4 and m.chatter == pytest.approx(4.0)
+    assert m.step_us_max == 100.0 and m.step_us_p50 == pytest.approx(2.5)
+
+
+def test_tasks_cover_guards_by_scenarios_and_sweeps(tmp_path):
+    f = tmp_path / "s.toml"
+    f.write_text(TINY)
+    tasks = make_tasks(scenarios_file=str(f))
+    keys = {(t.scenario, t.dt, t.guard) for t in tasks if not t.variant}
+    assert ("paper-high", 0.005, "interval") in keys and ("lower", 0.001, "cbf") in keys
+    assert ("paper-high", 0.005, "qp") not in keys, "cvxpy QP runs at the first δt only"
+    assert sum(1 for t in tasks if t.variant) == 5
+    with pytest.raises(ValueError, match="--guards"):
+        make_tasks(guards=["magic"], scenarios_file=str(f))
+
+
+@pytest.fixture(scope="module")
+def small_results(tmp_path_factory):
+    d = tmp_path_factory.mktemp("bench")
+    f = d / "s.toml"
+    f.write_text(TINY)
+    recs = run_bench(guards=["interval", "none", "qp-direct", "braking"], jobs=2, out=d / "out",
+                     scenarios_file=str(f))
+    return d, f, recs
+
+
+def test_bench_writes_records_with_the_contract_names(small_results):
+    d, _, recs = small_results
+    data = json.loads((d / "out" / "results.json").read_text())
+    assert len(data) == len(recs) == 4 * 3 + 5
+    need = {"scenario", "guard", "dt", "max_violation_rad", "violation_steps", "min_clearance_rad",
+            "rms_error_rad", "floor_rms_rad", "excess_rms_rad", "torque_saturated_steps",
+            "interventions", "fallbacks", "chatter", "step_us_p50", "step_us_p99", "step_us_max"}
+    assert need <= set(data[0])
+    assert (d / "out" / "results.csv").read_text().splitlines()[0].startswith("scenario,guard,dt")
+    by = {(r["scenario"], r["guard"], r["dt"]): r for r in data if not r["variant"]}
+    assert by[("lower", "interval", 0.001)]["max_violation_rad"] == 0.0
+    assert by[("lower", "none", 0.001)]["max_violation_rad"] > 0.0
+
+
+def test_report_builds_from_a_small_results_file(small_results):
+    d, _, _ = small_results
+    paths = build_report(d / "out", valid_zone=False)
+    page = (d / "out" / "index.html").read_text()
+    md = (d / "out" / "README.md").read_text()
+    assert "Headline: paper-high" in page and page.count("data:image/png;base64,") >= 5
+    assert "src='figures/" not in page, "self-contained: figures embedded"
+    assert "| interval |" in md and "## Assumptions" in md
+    for p in paths[2:]:
+        assert p.exists() and p.stat().st_size > 5000
+
+
+def test_report_refuses_a_malformed_results_file(tmp_path):
+    (tmp_path / "results.json").write_text(json.dumps([{"scenario": "x", "guard": "y"}]))
+    with pytest.raises(ValueError, match="lacks"):
+        load_results(tmp_path)
+
+
+def test_dask_executor_on_a_local_cluster(tmp_path):
+    distributed = pytest.importorskip("distributed", reason="dask[distributed] (extra 'dask') not installed")
+    f = tmp_path / "s.toml"
+    f.write_text(TINY)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster:
+        recs = run_bench(scenarios=["lower"], guards=["interval", "braking"], out=tmp_path / "o",
+                         executor="dask", scheduler=cluster.scheduler_address, scenarios_file=str(f))
+    assert {r["guard"] for r in recs} == {"interval", "braking"}
+    local = run_bench(scenarios=["lower"], guards=["interval", "braking"], jobs=1, out=tmp_path / "l",
+                      scenarios_file=str(f))
+    key = lambda r: r["guard"]  # noqa: E731
+    for a, b in zip(sorted(recs, key=key), sorted(local, key=key)):
+        assert a["max_violation_rad"] == b["max_violation_rad"] and a["rms_error_rad"] == b["rms_error_rad"]
+
+
+@pytest.mark.parametrize("argv,msg", [
+    (["simulate", "--scenario", "paper-high", "--guard", "magic"], "--guard"),
+    (["simulate", "--scenario", "nowhere"], "unknown scenario"),
+])
+def test_cli_names_the_bad_argument(capsys, argv, msg):
+    assert cli(argv) == 2
+    assert msg in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("argv,msg", [
+    (["simulate", "--scenario", "paper-high", "--dt", "-1"], "--dt"),
+    (["bench", "--jobs", "0"], "--jobs"),
+    (["bench", "--executor", "dask"], "--scheduler"),
+])
+def test_cli_rejects_bad_values_before_running(capsys, argv, msg):
+    with pytest.raises(SystemExit) as e:
+        cli(argv)
+    assert e.value.code == 2 and msg in capsys.readouterr().err
+
+
+def _chromium():
+    for n in ("chromium", "chromium-browser", "google-chrome"):
+        p = shutil.which(n)
+        if p:
+            return p
+    return None
+
+
+def test_report_page_renders_in_headless_chromium(small_results, tmp_path):
+    exe = _chromium()
+    if exe is None:
+        pytest.skip("no Chromium here (apt-get install chromium); page render not checked")
+    d, _, _ = small_results
+    png = tmp_path / "page.png"
+    r = subprocess.run([exe, "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
+                        "--no-first-run", "--disable-background-networking", "--disable-component-update",
+                        "--disable-sync", f"--user-data-dir={tmp_path / 'ud'}", "--window-size=1200,2400",
+                        f"--screenshot={png}", (d / "out" / "index.html").as_uri()],
+                       capture_output=True, timeout=120)
+    assert png.exists() and png.stat().st_size > 20000, r.stderr[-500:]
+    from matplotlib.image import imread
+    img = imread(png)
+    assert img.shape[0] >= 2000 and img[..., :3].std() > 0.05, "a real page, not a blank one"
