@@ -53,10 +53,10 @@ class CBFQP(Baseline):
         hi = 2 * (qmax - q - dq * self.dt) / self.dt ** 2
         for i in range(2):
             v = dq[i]
-            if v > 0:   # toward the upper limit: h = e − v²/2a_b, ḣ = −v − v a / a_b
+            if v > 1e-9:   # toward the upper limit: h = e − v²/2a_b, ḣ = −v − v a / a_b
                 h = (qmax[i] - q[i]) - v * v / (2 * ab[i])
                 hi[i] = min(hi[i], (self.alpha * h - v) * ab[i] / v)
-            elif v < 0:  # toward the lower limit: ḣ = v − v a / a_b (v < 0)
+            elif v < -1e-9:  # toward the lower limit: ḣ = v − v a / a_b (v < 0)
                 h = (q[i] - qmin[i]) - v * v / (2 * ab[i])
                 lo[i] = max(lo[i], (self.alpha * h + v) * ab[i] / v)
         return lo, hi

@@ -15,42 +15,38 @@ def _plt():
     return plt
 
 
-def fig_joint_angles(traces: dict, limits, title=""):
-    """Paper Fig 4: joint angles vs time for each trace, reference and limits."""
+def _fig_joint_series(traces: dict, limits, key: str, title: str):
+    """Angles (``key='q'``, paper Fig 4) or velocities (``'dq'``, Fig 5) vs time: the
+    reference, every trace (the interval guard solid) and, for angles, the limits."""
     plt = _plt()
-    fig, axes = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
+    fig, axes = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True)
     first = next(iter(traces.values()))
+    unit = "rad" if key == "q" else "rad/s"
     for j, ax in enumerate(axes):
-        ax.plot(first.t, first.q_ref[:, j], "k-", lw=1.2, label="reference")
+        ax.plot(first.t, getattr(first, key + "_ref")[:, j], "k-", lw=1.4, label="reference")
         for name, tr in traces.items():
-            ax.plot(tr.t, tr.q[:, j], "--", lw=1.2, label=name)
-        ax.axhline(limits.q_max[j], color="r", lw=0.8, ls=":", label="limit")
-        ax.axhline(limits.q_min[j], color="r", lw=0.8, ls=":")
-        ax.set_ylabel(f"q{j + 1} [rad]")
+            ax.plot(tr.t, getattr(tr, key)[:, j], lw=1.1, ls="-" if name == "interval" else "--",
+                    label=name)
+        if key == "q":
+            ax.axhline(limits.q_max[j], color="r", lw=0.8, ls=":", label="limit")
+            ax.axhline(limits.q_min[j], color="r", lw=0.8, ls=":")
+        ax.set_ylabel(f"{key}{j + 1} [{unit}]")
         ax.grid(alpha=0.3)
-    axes[0].legend(fontsize=7, ncol=3)
+    axes[0].legend(fontsize=7, ncol=5)
     axes[-1].set_xlabel("t [s]")
-    fig.suptitle(title or "Joint angles (paper Fig 4)")
+    fig.suptitle(title)
     fig.tight_layout()
     return fig
+
+
+def fig_joint_angles(traces: dict, limits, title=""):
+    """Paper Fig 4: joint angles vs time for each trace, reference and limits."""
+    return _fig_joint_series(traces, limits, "q", title or "Joint angles (paper Fig 4)")
 
 
 def fig_velocities(traces: dict, limits, title=""):
     """Paper Fig 5: joint velocities vs time."""
-    plt = _plt()
-    fig, axes = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
-    first = next(iter(traces.values()))
-    for j, ax in enumerate(axes):
-        ax.plot(first.t, first.dq_ref[:, j], "k-", lw=1.0, label="reference")
-        for name, tr in traces.items():
-            ax.plot(tr.t, tr.dq[:, j], lw=1.0, label=name)
-        ax.set_ylabel(f"dq{j + 1} [rad/s]")
-        ax.grid(alpha=0.3)
-    axes[0].legend(fontsize=7, ncol=3)
-    axes[-1].set_xlabel("t [s]")
-    fig.suptitle(title or "Joint velocities (paper Fig 5)")
-    fig.tight_layout()
-    return fig
+    return _fig_joint_series(traces, limits, "dq", title or "Joint velocities (paper Fig 5)")
 
 
 def fig_path(traces: dict, arm, title=""):
@@ -63,7 +59,7 @@ def fig_path(traces: dict, arm, title=""):
     yr = arm.l1 * np.sin(qr[:, 0]) + arm.l2 * np.sin(qr[:, 0] + qr[:, 1])
     ax.plot(xr, yr, "k-", lw=1.2, label="reference")
     for name, tr in traces.items():
-        ax.plot(tr.xy[:, 0], tr.xy[:, 1], "--", lw=1.2, label=name)
+        ax.plot(tr.xy[:, 0], tr.xy[:, 1], lw=1.1, ls="-" if name == "interval" else "--", label=name)
     ax.set_aspect("equal")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
@@ -80,7 +76,8 @@ def save(fig, path):
 
 
 def fig_paper(traces: dict, scenario, stem) -> list:
-    """Write Figs 4–6 for ``traces`` as ``{stem}_angles.png`` etc.; returns the paths."""
+    """Write Figs 4–6 for ``traces`` (anything with ``t, q, dq, q_ref, dq_ref, xy``) as
+    ``{stem}_angles.png`` etc.; returns the paths."""
     out = []
     for suffix, fig in (("angles", fig_joint_angles(traces, scenario.limits, f"{scenario.key}: joint angles")),
                         ("velocities", fig_velocities(traces, scenario.limits, f"{scenario.key}: joint velocities")),

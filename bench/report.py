@@ -102,45 +102,17 @@ def _traces(out: Path, scenario):
     return {g: d[g] for g in _sort_guards(d)}
 
 
-def _fig_paper(out, figdir, scenario, limits_qmax):
-    plt = _plt()
-    tr = _traces(out, scenario)
+def _fig_paper(out, figdir, scenario):
+    """Paper Figs 4–6 for every guard on one scenario, from the saved (downsampled) traces."""
+    from types import SimpleNamespace
+
+    from .figures import fig_paper
+    from .scenarios import get_scenario
+
+    tr = {g: SimpleNamespace(**d) for g, d in _traces(out, scenario).items()}
     if not tr:
         return []
-    paths = []
-    first = next(iter(tr.values()))
-    for what, key, ylabel in (("angles", "q", "q{} [rad]"), ("velocities", "dq", "dq{} [rad/s]")):
-        fig, axes = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True)
-        for j, ax in enumerate(axes):
-            ax.plot(first["t"], first[key + "_ref"][:, j], "k-", lw=1.6, label="reference")
-            for g, d in tr.items():
-                ax.plot(d["t"], d[key][:, j], lw=1.0, label=g, ls="-" if g == "interval" else "--")
-            if key == "q":
-                ax.axhline(limits_qmax[j], color="r", ls=":", lw=0.9, label="limit")
-                ax.set_ylim(-1.5, 3.0)
-            ax.set_ylabel(ylabel.format(j + 1))
-            ax.grid(alpha=0.3)
-        axes[0].legend(fontsize=7, ncol=5)
-        axes[1].set_xlabel("t [s]")
-        fig.suptitle(f"{scenario}, δt = 1 ms: joint {what} (paper Fig {4 if key == 'q' else 5})")
-        fig.tight_layout()
-        p = figdir / f"{scenario}_{what}.png"
-        save(fig, p)
-        paths.append(p)
-    fig, ax = plt.subplots(figsize=(6, 5.5))
-    for g, d in tr.items():
-        ax.plot(d["xy"][:, 0], d["xy"][:, 1], lw=1.0, label=g, ls="-" if g == "interval" else "--")
-    ax.set_aspect("equal")
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=7)
-    ax.set_title(f"{scenario}: end-effector path (paper Fig 6)")
-    fig.tight_layout()
-    p = figdir / f"{scenario}_path.png"
-    save(fig, p)
-    paths.append(p)
-    return paths
+    return [Path(p) for p in fig_paper(tr, get_scenario(scenario, 1e-3), str(figdir / scenario))]
 
 
 def _fig_phase(figdir, kp=400.0):
@@ -331,11 +303,9 @@ def build_report(out: Path = Path("reports"), valid_zone: bool = True) -> list[P
     recs = load_results(out)
     figdir = out / "figures"
     figdir.mkdir(parents=True, exist_ok=True)
-    from guard.params import PAPER_HIGH
-
     figs = []  # (title, path, caption)
     for sc in ("paper-high", "paper-low"):
-        for p in _fig_paper(out, figdir, sc, PAPER_HIGH.q_max):
+        for p in _fig_paper(out, figdir, sc):
             figs.append((f"{sc}: {p.stem.split('_')[-1]}", p, ""))
     figs.append(("Phase portrait", _fig_phase(figdir),
                  "python-control's phase_plane_plot of ë + kv ė + kp e = 0; every state on a ray "
