@@ -64,7 +64,8 @@ def make_tasks(scenarios=None, guards=None, scenarios_file=None, quick=False,
             for g in guards:
                 if g in SLOW and dt != dts[0]:
                     continue
-                tasks.append(Task(n, dt, g, save_trace=(dt == dts[0]), scenarios_file=scenarios_file))
+                tasks.append(Task(n, dt, g, save_trace=(dt == dts[0] and n.startswith("paper-")),
+                                  scenarios_file=scenarios_file))
     if weight_sweep and not quick:
         for n in [x for x in names if x.startswith("paper-")]:
             for g in [x for x in ("qp-direct",) if x in guards]:
