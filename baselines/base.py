@@ -5,7 +5,7 @@ import math
 
 import numpy as np
 
-from guard.dynamics import TwoLinkArm
+from guard.dynamics import TwoLinkArm, posture_grid
 from guard.guard import Command, Mode, Reference, State, param_vector, validate_inputs
 from guard.params import ArmParams, Limits
 from guard.search import brake_torque, computed_torque
@@ -47,10 +47,8 @@ def conservative_deceleration(arm: ArmParams, limits: Limits, n: int = 73) -> np
     tmax = np.array(limits.tau_max)
     grav = np.array([abs(m[3]) + abs(m[4]), abs(m[4])])
     a = np.inf
-    for q2 in np.linspace(-math.pi, math.pi, n):
-        c = math.cos(q2)
-        M = np.abs(np.array([[m[0] + 2 * m[1] * c, m[2] + m[1] * c], [m[2] + m[1] * c, m[2]]]))
-        a = min(a, float(np.min((tmax - grav) / M.sum(axis=1))))
+    for _, M in posture_grid(m, n):
+        a = min(a, float(np.min((tmax - grav) / np.abs(M).sum(axis=1))))
     if a <= 0:
         raise ValueError("the torque limits cannot hold the arm against gravity")
     return np.array([a, a])

@@ -14,7 +14,7 @@ from numba import njit
 from .params import ArmParams
 
 __all__ = ["TwoLinkArm", "mass_matrix", "bias", "forward", "inverse", "zoh_step",
-           "forward_kinematics"]
+           "forward_kinematics", "posture_grid"]
 
 
 @njit(cache=True, inline="always")
@@ -93,6 +93,14 @@ def forward_kinematics(l1, l2, q1, q2):
     """End-effector ``(x, y)`` [m]."""
     return (l1 * math.cos(q1) + l2 * math.cos(q1 + q2),
             l1 * math.sin(q1) + l2 * math.sin(q1 + q2))
+
+
+def posture_grid(m, n: int = 73):
+    """``(q2, M(q2))`` over ``n`` values of q2 in [−π, π]: M depends on q2 only, so bounds over
+    all postures (the guard's default margins, the baselines' deceleration) scan this grid."""
+    for q2 in np.linspace(-math.pi, math.pi, n):
+        m11, m12, m22 = mass_matrix(m, q2)
+        yield float(q2), np.array([[m11, m12], [m12, m22]])
 
 
 class TwoLinkArm:

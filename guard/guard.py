@@ -3,14 +3,14 @@ from __future__ import annotations
 
 import enum
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from . import certificate as C
-from .dynamics import zoh_step
+from .dynamics import posture_grid, zoh_step
 from .params import ArmParams, GuardParams, Limits
-from .search import computed_torque, guard_kernel, guard_step
+from .search import computed_torque, guard_step
 
 __all__ = ["Mode", "State", "Reference", "Command", "IntervalGuard", "default_margins",
            "max_acceleration", "validate_inputs"]
@@ -79,11 +79,9 @@ def max_acceleration(arm: ArmParams, limits: Limits, n: int = 73) -> float:
     tmax = np.array(limits.tau_max)
     vmax = np.array(limits.v_max)
     best = 0.0
-    for q2 in np.linspace(-math.pi, math.pi, n):
-        c, s = math.cos(q2), math.sin(q2)
-        M = np.array([[m[0] + 2 * m[1] * c, m[2] + m[1] * c], [m[2] + m[1] * c, m[2]]])
+    for q2, M in posture_grid(m, n):
         Mi = np.abs(np.linalg.inv(M))
-        cor = m[1] * abs(s) * np.array([3 * vmax[0] * vmax[1] + vmax[1] ** 2, vmax[0] ** 2])
+        cor = m[1] * abs(math.sin(q2)) * np.array([3 * vmax[0] * vmax[1] + vmax[1] ** 2, vmax[0] ** 2])
         grav = np.array([abs(m[3]) + abs(m[4]), abs(m[4])])
         best = max(best, float(np.max(Mi @ (tmax + cor + grav))))
     return best
@@ -253,13 +251,3 @@ class IntervalGuard:
 
 
 _MODES = tuple(Mode)
-
-
-def _shift(ref: Reference, s: float):
-    """Reference extrapolated ``s`` seconds ahead (constant acceleration)."""
-    q = np.asarray(ref.q, float)
-    dq = np.asarray(ref.dq, float)
-    ddq = np.asarray(ref.ddq, float)
-    if s == 0.0:
-        return q, dq, ddq
-    return q + dq * s + 0.5 * ddq * s * s, dq + ddq * s, ddq
