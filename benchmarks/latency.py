@@ -56,10 +56,30 @@ def main() -> int:
         per[method] = {"n": int(u.size), "p50": float(np.percentile(u, 50)),
                        "p99": float(np.percentile(u, 99)), "max": float(u.max())}
     res["per_step_us"] = per
+    # qp-direct's step is mostly numpy glue around OSQP: time the solver call alone too.
+    from baselines.qp import WeightedQPDirect
+    from guard.sim import Plant, simulate
+    solve_us = []
+    for name in ("paper-high", "paper-low"):
+        sc = get_scenario(name, 1e-3)
+        c = WeightedQPDirect(sc.model, sc.limits, sc.dt)
+        inner = c.solver.solve
+
+        def timed(*args, _inner=inner, **kw):
+            t0 = time.perf_counter_ns()
+            r = _inner(*args, **kw)
+            solve_us.append((time.perf_counter_ns() - t0) * 1e-3)
+            return r
+        c.solver.solve = timed
+        simulate(c, Plant(sc.arm, sc.limits, sc.q0, sc.dq0), sc.reference, sc.dt, sc.t_end)
+    u = np.array(solve_us)
+    per["osqp-solve-only"] = {"n": int(u.size), "p50": float(np.percentile(u, 50)),
+                              "p99": float(np.percentile(u, 99)), "max": float(u.max())}
     g = per["interval"]
     res["ratio_p50_qp_over_interval"] = round(per["qp"]["p50"] / g["p50"], 1)
     res["ratio_p99_qp_over_interval"] = round(per["qp"]["p99"] / g["p99"], 1)
     res["ratio_p99_qpdirect_over_interval"] = round(per["qp-direct"]["p99"] / g["p99"], 2)
+    res["ratio_p99_osqp_solve_over_interval_step"] = round(per["osqp-solve-only"]["p99"] / g["p99"], 2)
     print(json.dumps(res, indent=1))
     if a.json:
         Path(a.json).write_text(json.dumps(res, indent=1))
