@@ -39,8 +39,13 @@ def _clip(x, lo, hi):
 @njit(cache=True)
 def exact_check(P, q1, q2, dq1, dq2, t1, t2):
     """Certify the exact ZOH step under torque ``t`` (already within limits): 1, 0 or −1."""
-    n1, n2, v1, v2, lo1, hi1, lo2, hi2 = zoh_step(P, q1, q2, dq1, dq2, t1, t2, P[P_DT],
-                                                  int(P[P_NSUB]))
+    return check_step(P, zoh_step(P, q1, q2, dq1, dq2, t1, t2, P[P_DT], int(P[P_NSUB])))
+
+
+@njit(cache=True)
+def check_step(P, z):
+    """:func:`exact_check` of an integrated step ``z`` (the tuple of :func:`zoh_step`)."""
+    n1, n2, v1, v2, lo1, hi1, lo2, hi2 = z
     mh = P[P_MHARD]
     if (lo1 < P[P_QMIN1] + mh or hi1 > P[P_QMAX1] - mh
             or lo2 < P[P_QMIN1 + 2] + mh or hi2 > P[P_QMAX1 + 2] - mh):
@@ -129,11 +134,12 @@ def contract_torque(P, m11, m12, m22, base1, base2, l1, h1, l2, h2):
 
 
 @njit(cache=True)
-def _corrections(P, q1, q2, dq1, dq2, m11, m12, m22, h1, h2, tn1, tn2):
+def _corrections(P, q1, q2, dq1, dq2, m11, m12, m22, h1, h2, tn1, tn2, zn):
     """Enclosure ``[cq1, cq2] × [cv1, cv2]`` of exact-ZOH minus trapezoidal next state.
 
-    Sampled at the nominal torque and the four corners of the torque box, then inflated
-    (the difference is nearly affine in the torque; the exact re-check catches the rest).
+    Sampled at the nominal torque (whose integrated step ``zn`` the caller has already) and
+    the four corners of the torque box, then inflated (the difference is nearly affine in the
+    torque; the exact re-check catches the rest).
     """
     dt = P[P_DT]
     nsub = int(P[P_NSUB])
@@ -149,7 +155,10 @@ def _corrections(P, q1, q2, dq1, dq2, m11, m12, m22, h1, h2, tn1, tn2):
         a1, a2 = solve2(m11, m12, m22, t1 - h1, t2 - h2)
         w1 = dq1 + a1 * dt
         w2 = dq2 + a2 * dt
-        n1, n2, v1, v2, _, _, _, _ = zoh_step(P, q1, q2, dq1, dq2, t1, t2, dt, nsub)
+        if k == 4:
+            n1, n2, v1, v2 = zn[0], zn[1], zn[2], zn[3]
+        else:
+            n1, n2, v1, v2, _, _, _, _ = zoh_step(P, q1, q2, dq1, dq2, t1, t2, dt, nsub)
         c = (n1 - (q1 + (dq1 + w1) * 0.5 * dt), n2 - (q2 + (dq2 + w2) * 0.5 * dt),
              v1 - w1, v2 - w2)
         for j in range(4):
@@ -236,10 +245,11 @@ def guard_kernel(P, q1, q2, dq1, dq2, tn1, tn2, qn1, qn2):
     tc1 = _clip(tn1, -tm1, tm1)
     tc2 = _clip(tn2, -tm2, tm2)
     a1, a2 = solve2(m11, m12, m22, tc1 - h1, tc2 - h2)
-    if exact_check(P, q1, q2, dq1, dq2, tc1, tc2) == 1:
+    zn = zoh_step(P, q1, q2, dq1, dq2, tc1, tc2, dt, int(P[P_NSUB]))
+    if check_step(P, zn) == 1:
         return tc1, tc2, MODE_NOMINAL, 0, dq1 + a1 * dt, dq2 + a2 * dt
 
-    cq, cv = _corrections(P, q1, q2, dq1, dq2, m11, m12, m22, h1, h2, tc1, tc2)
+    cq, cv = _corrections(P, q1, q2, dq1, dq2, m11, m12, m22, h1, h2, tc1, tc2, zn)
 
     # Q0: hull of the torque parallelogram (eq 13–14 done right), velocity and position limits.
     an1, an2 = solve2(m11, m12, m22, -h1, -h2)
