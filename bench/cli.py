@@ -26,14 +26,16 @@ def _positive_float(name):
     return conv
 
 
-def _jobs(s):
-    try:
-        v = int(s)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--jobs must be an integer, got {s!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"--jobs must be >= 1, got {s!r}")
-    return v
+def _positive_int(name):
+    def conv(s):
+        try:
+            v = int(s)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be an integer, got {s!r}") from None
+        if v < 1:
+            raise argparse.ArgumentTypeError(f"{name} must be >= 1, got {s!r}")
+        return v
+    return conv
 
 
 def cmd_simulate(a) -> int:
@@ -76,8 +78,15 @@ def cmd_check(a) -> int:
 
 def cmd_bench(a) -> int:
     from .bench import run_bench
+    from .scenarios import write_random_scenarios
+    sfile = a.scenarios_file
+    if a.random is not None:
+        if sfile:
+            raise CLIError("--random: generates its own scenario file; drop --scenarios-file")
+        sfile = str(write_random_scenarios(Path(a.out) / "random_scenarios.toml", a.random, a.seed))
+        print(f"wrote {a.random} randomized scenarios to {sfile}")
     recs = run_bench(scenarios=a.scenarios, guards=a.guards, jobs=a.jobs, out=Path(a.out),
-                     executor=a.executor, scheduler=a.scheduler, scenarios_file=a.scenarios_file,
+                     executor=a.executor, scheduler=a.scheduler, scenarios_file=sfile,
                      quick=a.quick)
     print(f"wrote {len(recs)} records to {a.out}/results.json and results.csv")
     return 0
@@ -118,18 +127,21 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("bench", help="every guard × scenario, in parallel")
     s.add_argument("--scenarios", nargs="+", default=None)
     s.add_argument("--guards", nargs="+", default=None)
-    s.add_argument("--jobs", type=_jobs, default=os.cpu_count() or 1)
+    s.add_argument("--jobs", type=_positive_int("--jobs"), default=os.cpu_count() or 1)
     s.add_argument("--out", default="reports")
     s.add_argument("--executor", choices=["local", "dask"], default="local")
     s.add_argument("--scheduler", default=None, help="Dask scheduler address")
     s.add_argument("--scenarios-file", default=None)
     s.add_argument("--quick", action="store_true", help="1 ms runs only (skip δt sweeps)")
+    s.add_argument("--random", type=_positive_int("--random"), default=None, metavar="N",
+                   help="run N seeded randomized scenarios (written as data) instead of the library")
+    s.add_argument("--seed", type=int, default=0, help="seed of --random")
     s.set_defaults(func=cmd_bench)
     s = sub.add_parser("report", help="HTML + Markdown report from reports/results.json")
     s.add_argument("--out", default="reports")
     s.set_defaults(func=cmd_report)
     s = sub.add_parser("demo", help="build FMUs, run through fmpy, bench, report")
-    s.add_argument("--jobs", type=_jobs, default=os.cpu_count() or 1)
+    s.add_argument("--jobs", type=_positive_int("--jobs"), default=os.cpu_count() or 1)
     s.add_argument("--out", default="reports")
     s.add_argument("--quick", action="store_true")
     s.set_defaults(func=cmd_demo)

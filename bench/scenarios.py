@@ -11,7 +11,8 @@ import numpy as np
 from guard.params import ArmParams, Limits
 from guard.reference import make_reference
 
-__all__ = ["Scenario", "ScenarioError", "load_scenarios", "get_scenario", "DEFAULT_FILE"]
+__all__ = ["Scenario", "ScenarioError", "load_scenarios", "get_scenario", "write_random_scenarios",
+           "DEFAULT_FILE"]
 
 DEFAULT_FILE = Path(__file__).with_name("scenarios.toml")
 _TOP = {"description", "reference", "limits", "arm", "model_mass_factor", "dt", "t_end",
@@ -177,3 +178,35 @@ def get_scenario(name: str, dt: float | None = None, path=None) -> Scenario:
         raise ScenarioError(f"unknown scenario {name!r}; choose from {sorted(lib)}")
     sc = lib[name][0]
     return sc if dt is None else sc.at(dt)
+
+
+def write_random_scenarios(path, n: int, seed: int = 0, v_max: float = 3.0) -> Path:
+    """Write ``n`` randomized scenarios (as data) to the TOML file ``path``.
+
+    Each: a seeded multisine reference that leaves the workspace, with peak speed below
+    0.95 v_max, torque limits scaled by U(0.6, 1.4) from paper-high, horizon 3 s at 1 ms.
+    The file loads with :func:`load_scenarios` like the library itself.
+    """
+    if not isinstance(n, int) or n < 1:
+        raise ScenarioError(f"--random: the number of scenarios must be an integer >= 1, got {n!r}")
+    rng = np.random.default_rng(seed)
+    base = tomllib.loads(DEFAULT_FILE.read_text())["defaults"]
+    lines = ["# randomized scenarios written by armguard (bench --random)", "[defaults]"]
+    lines.append("arm = { " + ", ".join(f"{k} = {v!r}" for k, v in base["arm"].items()) + " }")
+    lim = base["limits"]
+    lines.append("limits = { " + ", ".join(f"{k} = {list(v)!r}" for k, v in lim.items()) + " }")
+    lines += ["dt = 0.001", "t_end = 3.0", ""]
+    for i in range(n):
+        amp = float(rng.uniform(2.0, 2.8))
+        f_max = 0.95 * v_max / (2 * math.pi * amp)
+        scale = rng.uniform(0.6, 1.4, 2)
+        tau = [round(float(lim["tau_max"][j] * scale[j]), 4) for j in range(2)]
+        lines += [f"[scenario.random-{seed}-{i}]",
+                  f'description = "randomized: multisine seed {seed * 100000 + i}, amplitude {amp:.3f} rad"',
+                  f'reference = {{ profile = "multisine", seed = {seed * 100000 + i}, '
+                  f"amplitude = {amp!r}, f_max = {f_max!r} }}",
+                  f"limits = {{ tau_max = {tau!r} }}", ""]
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text("\n".join(lines))
+    return path

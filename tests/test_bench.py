@@ -67,6 +67,25 @@ def test_bad_scenario_files_name_the_field(tmp_path, patch, field):
         load_scenarios(f)
 
 
+def test_randomized_scenarios_are_data_seeded_and_within_speed_limits(tmp_path):
+    from bench.scenarios import write_random_scenarios
+    a = load_scenarios(write_random_scenarios(tmp_path / "a.toml", 20, seed=3))
+    b = load_scenarios(write_random_scenarios(tmp_path / "b.toml", 20, seed=3))
+    c = load_scenarios(write_random_scenarios(tmp_path / "c.toml", 20, seed=4))
+    assert len(a) == 20 and (tmp_path / "a.toml").read_text() == (tmp_path / "b.toml").read_text()
+    assert set(a) != set(c)
+    for scs in a.values():
+        sc = scs[0]
+        v = np.array([sc.reference(t)[1] for t in np.arange(0, sc.t_end, 0.01)])
+        q = np.array([sc.reference(t)[0] for t in np.arange(0, sc.t_end, 0.01)])
+        assert np.all(np.abs(v) <= np.array(sc.limits.v_max))
+        assert sc.dt == 0.001 and sc.limits.tau_max != (2.5, 1.0)
+    assert any(np.any(np.abs(np.array([s[0].reference(t)[0] for t in np.arange(0, 3, 0.05)])) > 2.0944)
+               for s in a.values()), "some leave the workspace"
+    with pytest.raises(ScenarioError, match="--random"):
+        write_random_scenarios(tmp_path / "d.toml", 0)
+
+
 def test_not_toml_is_a_clear_error(tmp_path):
     f = tmp_path / "s.toml"
     f.write_text("[scenario.x\n")
@@ -179,6 +198,8 @@ def test_cli_names_the_bad_argument(capsys, argv, msg):
     (["simulate", "--scenario", "paper-high", "--dt", "-1"], "--dt"),
     (["bench", "--jobs", "0"], "--jobs"),
     (["bench", "--executor", "dask"], "--scheduler"),
+    (["bench", "--random", "0"], "--random"),
+    (["demo", "--jobs", "x"], "--jobs"),
 ])
 def test_cli_rejects_bad_values_before_running(capsys, argv, msg):
     with pytest.raises(SystemExit) as e:
