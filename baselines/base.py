@@ -112,6 +112,10 @@ class Baseline:
         return Command(tau, mode, 0, raw)
 
     def warmup(self) -> None:
-        """Compile or build whatever the method needs, outside the timed steps."""
+        """Compile (or load) every numba kernel the method may call, outside the timed steps:
+        a first call in the loop would add a one-off ~0.3 s to the per-step maximum."""
         z = np.zeros(2)
+        self.model.inverse_dynamics(z, z, z)
+        self.model.forward_dynamics(z, z, z)
+        brake_torque(self.P, 0.0, 0.0, 0.0, 0.0)
         self.step(State(z, z), Reference(z, z, z))
