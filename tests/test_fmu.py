@@ -79,6 +79,17 @@ def test_fmpy_master_matches_python_runner(fmu_dir, name, dt):
     assert tf.metrics().max_violation_rad == 0.0
 
 
+def test_cli_simulate_via_fmu_writes_the_same_trace(fmu_dir, tmp_path, monkeypatch):
+    import fmu_src.master as master
+    from bench.cli import main as cli
+    monkeypatch.setattr(master, "DEFAULT_DIR", fmu_dir)
+    out = tmp_path / "t.csv"
+    assert cli(["simulate", "--scenario", "paper-low", "--via", "fmu", "--no-figures", "--out", str(out)]) == 0
+    data = np.genfromtxt(out, delimiter=",", names=True)
+    tp = run(get_scenario("paper-low", 1e-3), "interval").trace
+    assert np.max(np.abs(data["q1"] - tp.q[:, 0])) <= 1e-9 and np.max(data["violation"]) == 0.0
+
+
 def _ssp_fmpy(fmu_dir, t_end):
     from fmu_src.ssp import run_ssp_fmpy
     return run_ssp_fmpy(fmu_dir / "armguard.ssp", t_end, 1e-3)
