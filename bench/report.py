@@ -246,7 +246,9 @@ def _fig_dt(figdir, recs):
         axes[1, col].set_xlabel("δt [ms]")
     axes[0, 0].set_ylabel("max violation [rad] (0 at 1e-9)")
     axes[1, 0].set_ylabel("excess RMS [rad]")
-    axes[0, 1].legend(fontsize=7)
+    for ax in axes[0]:
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=7)
     fig.suptitle("Control-period sweep")
     fig.tight_layout()
     p = figdir / "dt_sweep.png"
