@@ -196,14 +196,20 @@ def write_random_scenarios(path, n: int, seed: int = 0, v_max: float = 3.0) -> P
     lim = base["limits"]
     lines.append("limits = { " + ", ".join(f"{k} = {list(v)!r}" for k, v in lim.items()) + " }")
     lines += ["dt = 0.001", "t_end = 3.0", ""]
+    q_in = np.minimum(np.abs(lim["q_min"]), np.abs(lim["q_max"])) - 0.05
     for i in range(n):
         amp = float(rng.uniform(2.0, 2.8))
         f_max = 0.95 * v_max / (2 * math.pi * amp)
         scale = rng.uniform(0.6, 1.4, 2)
         tau = [round(float(lim["tau_max"][j] * scale[j]), 4) for j in range(2)]
+        # The arm starts on the reference, so the reference must start inside the limits
+        # (a start beyond them is a collision already, bad input for every guard).
+        rseed = seed * 100000 + i * 100
+        while np.any(np.abs(make_reference("multisine", seed=rseed, amplitude=amp, f_max=f_max)(0.0)[0]) > q_in):
+            rseed += 1
         lines += [f"[scenario.random-{seed}-{i}]",
-                  f'description = "randomized: multisine seed {seed * 100000 + i}, amplitude {amp:.3f} rad"',
-                  f'reference = {{ profile = "multisine", seed = {seed * 100000 + i}, '
+                  f'description = "randomized: multisine seed {rseed}, amplitude {amp:.3f} rad"',
+                  f'reference = {{ profile = "multisine", seed = {rseed}, '
                   f"amplitude = {amp!r}, f_max = {f_max!r} }}",
                   f"limits = {{ tau_max = {tau!r} }}", ""]
     path = Path(path)

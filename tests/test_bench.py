@@ -40,8 +40,9 @@ def test_library_loads_and_covers_the_required_scenarios():
     assert lib["vertical"][0].arm.g == 9.81 and lib["paper-low"][0].limits.tau_max == (1.0, 0.3)
     assert lib["mismatch"][0].model.m1 != lib["mismatch"][0].arm.m1
     assert lib["noise"][0].noise_std > 0
-    for name, scs in lib.items():      # references stay within the speed limits
+    for name, scs in lib.items():      # start inside the limits, speeds within v_max
         sc = scs[0]
+        assert np.all(np.array(sc.limits.q_min) < sc.q0) and np.all(np.array(sc.q0) < sc.limits.q_max), name
         v = np.array([sc.reference(t)[1] for t in np.arange(0, sc.t_end, 0.01)])
         assert np.all(np.abs(v) <= np.array(sc.limits.v_max)), name
     r1, r2 = lib["random-1"][0].reference, lib["random-2"][0].reference
@@ -79,6 +80,7 @@ def test_randomized_scenarios_are_data_seeded_and_within_speed_limits(tmp_path):
         v = np.array([sc.reference(t)[1] for t in np.arange(0, sc.t_end, 0.01)])
         q = np.array([sc.reference(t)[0] for t in np.arange(0, sc.t_end, 0.01)])
         assert np.all(np.abs(v) <= np.array(sc.limits.v_max))
+        assert np.all(np.array(sc.limits.q_min) < sc.q0) and np.all(np.array(sc.q0) < sc.limits.q_max)
         assert sc.dt == 0.001 and sc.limits.tau_max != (2.5, 1.0)
     assert any(np.any(np.abs(np.array([s[0].reference(t)[0] for t in np.arange(0, 3, 0.05)])) > 2.0944)
                for s in a.values()), "some leave the workspace"
