@@ -31,7 +31,6 @@ TRACE_EVERY = 5
 #: cvxpy's canonicalization costs ~3.4 ms per step here: the cvxpy QP runs at each scenario's
 #: first control period only; qp-direct (the same QP through OSQP) covers the δt sweeps.
 SLOW = ("qp",)
-SPARSE_SAMPLES = 3
 
 
 @dataclass(frozen=True)
@@ -68,12 +67,6 @@ def make_tasks(scenarios=None, guards=None, scenarios_file=None, quick=False,
                 tasks.append(Task(n, dt, g, save_trace=(dt == dts[0] and n.startswith("paper-")),
                                   scenarios_file=scenarios_file))
     if weight_sweep and not quick:
-        # The paper's foil at a coarser sampling (3 points of the path): where it fails on
-        # the plant in closed loop (the default 5 points coincide with the guard here).
-        for n in [x for x in names if x.startswith("paper-") or x == "sine-low"]:
-            if "sampled" in guards:
-                tasks.append(Task(n, lib[n][0].dt, "sampled", f"N={SPARSE_SAMPLES}",
-                                  (("n_samples", SPARSE_SAMPLES),), scenarios_file=scenarios_file))
         for n in [x for x in names if x.startswith("paper-")]:
             for g in [x for x in ("qp-direct",) if x in guards]:
                 for w in QP_WEIGHTS:

@@ -369,18 +369,6 @@ def build_report(out: Path = Path("reports"), valid_zone: bool = True) -> list[P
                 rows = headline_rows(recs, sc, dt)
                 md += [f"### {sc} at δt = {dt * 1e3:g} ms", "", _table_md(rows), ""]
                 h += [f"<h3>{html.escape(sc)} at δt = {dt * 1e3:g} ms</h3>", _table_html(rows)]
-    srows = [r for r in recs if r.get("variant", "").startswith("N=")]
-    if srows:
-        rows = []
-        for r in sorted(srows, key=lambda r: r["scenario"]):
-            rows += [x for x in headline_rows(recs, r["scenario"], r["dt"]) if x["guard"] in ("interval", "sampled")]
-            rows.append(r)
-        title = "Sampling density: the paper's foil with fewer samples"
-        txt = ("The sampled foil is the guard with the path torque checked at N points instead of an "
-               "interval enclosure. With N = 5 it coincides with the guard on these runs; with fewer "
-               "samples it certifies stops that need more than τ_max, and the plant shows it.")
-        md += [f"## {title}", "", txt, "", _table_md(rows), ""]
-        h += [f"<h2>{html.escape(title)}</h2><p>{html.escape(txt)}</p>", _table_html(rows)]
     wrows = [r for r in recs if r.get("variant", "").startswith("w=")]
     if wrows:
         md += ["## QP weight sweep", "", _table_md(sorted(wrows, key=lambda r: (r["scenario"], float(r["variant"][2:])))), ""]

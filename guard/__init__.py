@@ -4,8 +4,33 @@ Interval analysis over critically damped stopping paths (Wang et al., "Dynamic
 Interference Avoidance of 2-DOF Robot Arms Using Interval Analysis"), made sound:
 outward rounding, both limits and directions, current-step torque, exact ZOH prediction.
 """
-from .guard import Command, IntervalGuard, Mode, Reference, State
-from .params import PAPER_ARM, PAPER_HIGH, PAPER_LOW, ArmParams, GuardParams, Limits
+import hashlib as _hashlib
+import os as _os
+from pathlib import Path as _Path
+
+
+def _numba_cache_per_source_version() -> None:
+    """Point numba's cache at a folder keyed by a hash of this package's sources.
+
+    numba invalidates a cached function when its own file changes, but not when a function
+    it calls from another module does: a kernel compiled before ``certificate.py`` changed
+    would keep the old certificate (seen here: the sampled foil silently ran the interval
+    check for an hour of development). A folder per source version rules that out.
+    """
+    h = _hashlib.sha256()
+    for p in sorted(_Path(__file__).parent.glob("*.py")):
+        h.update(p.name.encode() + p.read_bytes())
+    root = _os.environ.get("NUMBA_CACHE_DIR") or _os.path.join(
+        _os.environ.get("XDG_CACHE_HOME", _os.path.expanduser("~/.cache")), "armguard", "numba")
+    _os.environ["NUMBA_CACHE_DIR"] = _os.path.join(root, h.hexdigest()[:16])
+    import numba.core.config as _cfg
+    _cfg.reload_config()
+
+
+_numba_cache_per_source_version()
+
+from .guard import Command, IntervalGuard, Mode, Reference, State  # noqa: E402
+from .params import PAPER_ARM, PAPER_HIGH, PAPER_LOW, ArmParams, GuardParams, Limits  # noqa: E402
 
 __all__ = ["ArmParams", "Limits", "GuardParams", "IntervalGuard", "State", "Reference",
            "Command", "Mode", "PAPER_ARM", "PAPER_HIGH", "PAPER_LOW"]

@@ -151,11 +151,13 @@ def test_cbf_reports_fallback_when_infeasible():
     assert np.all(np.abs(c.tau) <= np.array(PAPER_HIGH.tau_max))
 
 
-def test_sparse_sampling_violates_on_the_plant_where_the_interval_guard_does_not():
-    """paper-low in closed loop: the foil with 3 samples lets the arm past its limit."""
+def test_sampled_foil_violates_on_the_plant_where_the_interval_guard_does_not():
+    """paper-low in closed loop: the foil lets the arm past its limit, whatever N: what it
+    lacks is the enclosure over each velocity box (it samples 3 points of it)."""
     from bench.runner import run
     from bench.scenarios import get_scenario
     sc = get_scenario("paper-low", 1e-3)
-    foil = run(sc, "sampled", options={"n_samples": 3}).metrics
     guard = run(sc, "interval").metrics
-    assert foil.max_violation_rad > 1e-5 and guard.max_violation_rad == 0.0
+    assert guard.max_violation_rad == 0.0
+    for n in (3, 5, 25):
+        assert run(sc, "sampled", options={"n_samples": n}).metrics.max_violation_rad > 1e-5, n

@@ -125,7 +125,6 @@ def test_tasks_cover_guards_by_scenarios_and_sweeps(tmp_path):
     assert ("paper-high", 0.005, "interval") in keys and ("lower", 0.001, "cbf") in keys
     assert ("paper-high", 0.005, "qp") not in keys, "cvxpy QP runs at the first δt only"
     assert sum(1 for t in tasks if t.variant.startswith("w=")) == 5
-    assert sum(1 for t in tasks if t.variant.startswith("N=")) == 1
     with pytest.raises(ValueError, match="--guards"):
         make_tasks(guards=["magic"], scenarios_file=str(f))
 
