@@ -293,6 +293,12 @@ ASSUMPTIONS = """\
   one run on this shared 2-core machine (numba kernels compiled before timing). Ratios are
   taken within one run. They are noisy; compare orders of magnitude.
 - Chatter counts torque sign changes per second (each joint, ignoring |τ| below 1 % of τ_max).
+- The certificate assumes the measured state is the true one. Measurement noise (the `noise`
+  scenario) is outside what it proves: there every method, the guard included, violates.
+- The cvxpy QP (`qp`, ~3.4 ms per step) runs at each scenario's first control period only;
+  `qp-direct` (the same QP through OSQP) covers the δt sweeps and the weight sweep.
+- `sampled` is the guard with the interval enclosure replaced by sampling (3 points of each
+  velocity box, N = 5 points of each stopping path); its violations do not change with N.
 """
 
 
