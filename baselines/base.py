@@ -6,7 +6,7 @@ import math
 import numpy as np
 
 from guard.dynamics import TwoLinkArm, posture_grid
-from guard.guard import Command, Mode, Reference, State, param_vector, validate_inputs
+from guard.guard import Command, Mode, Reference, State, param_vector, safe_torque, validate_inputs
 from guard.params import ArmParams, Limits
 from guard.search import brake_torque, computed_torque
 
@@ -98,9 +98,7 @@ class Baseline:
         if not bad and not np.all(np.isfinite(np.concatenate([ref.q, ref.dq, ref.ddq]))):
             bad = "non-finite reference"
         if bad:
-            tau = np.zeros(2)
-            if np.all(np.isfinite(np.concatenate([q, dq]))):
-                tau = np.array(brake_torque(self.P, q[0], q[1], *np.clip(dq, -1e3, 1e3)))
+            tau = safe_torque(self.P, q, dq)
             return Command(tau, Mode.BAD_INPUT, 0, tau, bad)
         out = self.control(q, dq, ref)
         raw, mode = (out if isinstance(out, tuple) else (out, None))

@@ -10,10 +10,10 @@ import numpy as np
 from . import certificate as C
 from .dynamics import posture_grid, zoh_step
 from .params import ArmParams, GuardParams, Limits
-from .search import computed_torque, guard_step
+from .search import brake_torque, computed_torque, guard_step
 
 __all__ = ["Mode", "State", "Reference", "Command", "IntervalGuard", "default_margins",
-           "max_acceleration", "validate_inputs"]
+           "max_acceleration", "validate_inputs", "safe_torque"]
 
 
 class Mode(enum.IntEnum):
@@ -117,6 +117,15 @@ def validate_inputs(q, dq, limits: Limits, tol: float = POSITION_TOLERANCE) -> s
     return ""
 
 
+def safe_torque(P, q, dq) -> np.ndarray:
+    """The defined output of mode 3 [N·m]: proportional braking toward rest when the state
+    is finite (speeds clipped to ±1e3 rad/s first), zero torque when it is not."""
+    if not all(math.isfinite(v) for v in (*q, *dq)):
+        return np.zeros(2)
+    return np.array(brake_torque(P, float(q[0]), float(q[1]),
+                                 float(np.clip(dq[0], -1e3, 1e3)), float(np.clip(dq[1], -1e3, 1e3))))
+
+
 def param_vector(arm: ArmParams, limits: Limits, dt: float, kp: float = 400.0,
                  kv: float | None = None, margin: float = 1e-7,
                  stop_margin: float = 0.0) -> np.ndarray:
@@ -191,7 +200,6 @@ class IntervalGuard:
         r = np.array([q[0], q[1], 0.0, 0.0, 0.0, 0.0, q[0], q[1]])
         guard_step(self.P, q[0], q[1], 0.0, 0.0, r, 0.0, 0.0, False, 0.0)
         guard_step(self.P, self.limits.q_max[0] - 1e-3, q[1], 0.5, 0.0, r, 1e3, 0.0, True, 0.0)
-        from .search import brake_torque
         brake_torque(self.P, q[0], q[1], 0.0, 0.0)
         zoh_step(self.P, q[0], q[1], 0.0, 0.0, 0.0, 0.0, self.dt, 2)
 
@@ -230,21 +238,15 @@ class IntervalGuard:
                 q1, q2, v1, v2, *_ = zoh_step(P, q1, q2, v1, v2, t1, t2, self.dt,
                                               int(P[C.P_NSUB]))
                 shift += self.dt
-        t1, t2, mode, boxes, w1, w2 = guard_step(self.P, q1, q2, v1, v2, r, tn1, tn2,
-                                                 use_tn, shift)
+        t1, t2, mode, boxes, raw1, raw2 = guard_step(self.P, q1, q2, v1, v2, r, tn1, tn2,
+                                                     use_tn, shift)
         if self._pending:
             self._pending = self._pending[1:] + [(t1, t2)]
-        tau = np.array((t1, t2))
-        return Command(tau, _MODES[mode], boxes, tau if mode else np.array((w1, w2)))
+        return Command(np.array((t1, t2)), _MODES[mode], boxes, np.array((raw1, raw2)))
 
     def _safe_output(self, q, dq, why: str) -> Command:
         """Mode 3: brake toward rest if the state is finite, else zero torque."""
-        tau = np.zeros(2)
-        if all(math.isfinite(v) for v in (*q, *dq)):
-            from .search import brake_torque
-            tau = np.array(brake_torque(self.P, q[0], q[1],
-                                        float(np.clip(dq[0], -1e3, 1e3)),
-                                        float(np.clip(dq[1], -1e3, 1e3))))
+        tau = safe_torque(self.P, q, dq)
         if self._pending:
             self._pending = self._pending[1:] + [(float(tau[0]), float(tau[1]))]
         return Command(tau, Mode.BAD_INPUT, 0, tau.copy(), why)
