@@ -1,8 +1,6 @@
 """Figures (plotting kept apart from computing): the paper's Figs 4–6 and phase planes."""
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 __all__ = ["fig_joint_angles", "fig_velocities", "fig_path", "fig_paper", "save"]

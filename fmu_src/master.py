@@ -6,10 +6,9 @@ sets the torque that the plant then holds over [t, t + δt] — no delay, the sa
 """
 from __future__ import annotations
 
-import math
 import shutil
 import time
-from dataclasses import dataclass, fields
+from dataclasses import fields
 from pathlib import Path
 
 import numpy as np

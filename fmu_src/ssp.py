@@ -12,8 +12,6 @@ What fmpy does, stated (and tested) rather than assumed:
 """
 from __future__ import annotations
 
-import zipfile
-from pathlib import Path
 
 import numpy as np
 

@@ -23,7 +23,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .interval import add, dn, hull, icos, ipow01, isin, mul, scale, sqr, sub, up
+from .interval import add, dn, icos, ipow01, isin, mul, scale, sqr, sub, up
 
 # Layout of the parameter vector shared by the numba kernels.
 P_A, P_B, P_D, P_G1, P_G2 = 0, 1, 2, 3, 4

@@ -5,7 +5,7 @@ All quantities are SI: kg, m, kg·m², rad, rad/s, N·m, s.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 

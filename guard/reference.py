@@ -6,7 +6,7 @@ runner build the same one with :func:`make_reference`.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 

@@ -23,10 +23,10 @@ import math
 import numpy as np
 from numba import njit
 
-from .certificate import (P_B, P_BUDGET, P_DT, P_EPS, P_KP, P_KV, P_MHARD, P_MSTOP, P_NSUB,
+from .certificate import (P_BUDGET, P_DT, P_EPS, P_KP, P_KV, P_MHARD, P_MSTOP, P_NSUB,
                           P_OBJ, P_QMAX1, P_QMIN1, P_REFINE, P_TMAX1, P_VMAX1, certify_state)
 from .dynamics import bias, mass_matrix, solve2, zoh_step
-from .interval import add, dn, scale, up
+from .interval import add, scale
 
 MODE_NOMINAL, MODE_RESCHEDULED, MODE_FALLBACK, MODE_BAD_INPUT = 0, 1, 2, 3
 
