@@ -8,7 +8,8 @@ import numpy as np
 from guard.dynamics import TwoLinkArm, posture_grid
 from guard.guard import Command, Mode, Reference, State, param_vector, safe_torque, validate_inputs
 from guard.params import ArmParams, Limits
-from guard.search import brake_torque, computed_torque
+from guard.backup import backup_torque
+from guard.search import computed_torque
 
 __all__ = ["Baseline", "conservative_deceleration", "quiet_solve"]
 
@@ -115,5 +116,5 @@ class Baseline:
         z = np.zeros(2)
         self.model.inverse_dynamics(z, z, z)
         self.model.forward_dynamics(z, z, z)
-        brake_torque(self.P, 0.0, 0.0, 0.0, 0.0)
+        backup_torque(self.P, 0.0, 0.0, 0.0, 0.0)
         self.step(State(z, z), Reference(z, z, z))

@@ -15,7 +15,7 @@ import math
 import numpy as np
 
 from guard.guard import Mode
-from guard.search import brake_torque
+from guard.backup import backup_torque
 
 from .base import Baseline, conservative_deceleration, quiet_solve
 
@@ -66,7 +66,7 @@ class CBFQP(Baseline):
         h = self.model.Cdq(q, dq) + self.model.G(q)
         lo, hi = self.barrier_bounds(q, dq)
         if np.any(lo > hi):
-            return np.array(brake_torque(self.P, q[0], q[1], dq[0], dq[1])), Mode.FALLBACK
+            return np.array(backup_torque(self.P, q[0], q[1], dq[0], dq[1])), Mode.FALLBACK
         self._A[0:2, 0:2] = M
         l = np.concatenate([-self.tau_max - h, lo])
         u = np.concatenate([self.tau_max - h, hi])
@@ -74,5 +74,5 @@ class CBFQP(Baseline):
         self.solver.update(q=-2.0 * a_nom, l=l, u=u, Ax=self._A[self._rows, self._cols])
         res = quiet_solve(self.solver)
         if res.info.status_val not in (1, 2):  # infeasible or failed: reported fallback
-            return np.array(brake_torque(self.P, q[0], q[1], dq[0], dq[1])), Mode.FALLBACK
+            return np.array(backup_torque(self.P, q[0], q[1], dq[0], dq[1])), Mode.FALLBACK
         return M @ res.x + h

@@ -96,8 +96,8 @@ class WeightedQP(_QPBase):
         self.prob.solve(solver=self.solver, warm_start=True)
         if self.tau.value is None:
             from guard.guard import Mode
-            from guard.search import brake_torque
-            return np.array(brake_torque(self.P, q[0], q[1], dq[0], dq[1])), Mode.FALLBACK
+            from guard.backup import backup_torque
+            return np.array(backup_torque(self.P, q[0], q[1], dq[0], dq[1])), Mode.FALLBACK
         return np.asarray(self.tau.value, float)
 
 
@@ -165,6 +165,6 @@ class WeightedQPDirect(_QPBase):
         res = quiet_solve(self.solver)
         if res.info.status_val not in (1, 2):  # solved, solved inaccurate
             from guard.guard import Mode
-            from guard.search import brake_torque
-            return np.array(brake_torque(self.P, q[0], q[1], dq[0], dq[1])), Mode.FALLBACK
+            from guard.backup import backup_torque
+            return np.array(backup_torque(self.P, q[0], q[1], dq[0], dq[1])), Mode.FALLBACK
         return M @ res.x[0:2] + h

@@ -1,12 +1,14 @@
 """``sampled``: the paper's foil — the same guard, the stopping-path torque checked at N
 sampled points instead of an interval enclosure (paper Section III-B).
 
-Everything else (search, prediction, ray, fallback) is the guard's own code; only the
-certificate's path check is swapped, through the shared parameter vector.
+Everything else (search, prediction, ray, fallback) is the guard's own code; the path
+check is swapped, and actions are accepted on it alone, as the paper does (without the
+backup-plan rollout that makes the guard's chain of certificates unbreakable), through the
+shared parameter vector.
 """
 from __future__ import annotations
 
-from guard.certificate import P_SAMPLES
+from guard.certificate import P_ROLLOUT, P_SAMPLES
 from guard.guard import IntervalGuard
 from guard.params import GuardParams
 
@@ -22,3 +24,5 @@ class SampledGuard(IntervalGuard):
         super().__init__(arm, limits, dt, GuardParams(**params))
         self.n_samples = n_samples
         self.P[P_SAMPLES] = n_samples
+        # The paper's acceptance: the sampled path check alone, without the backup plan.
+        self.P[P_ROLLOUT] = 0.0

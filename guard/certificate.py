@@ -35,7 +35,18 @@ P_KP, P_KV, P_OBJ, P_REFINE = 20, 21, 22, 23
 # > 0 replaces the interval enclosure by checks at that many sampled points of the path:
 # the paper's foil (baselines.sampled), sharing everything else with the guard.
 P_SAMPLES = 24
-P_SIZE = 25
+# The backup plan (guard.backup, docs/design.md §4): position margin on the integration
+# grid [rad], the braking cap c, the rest speed [rad/s], the rollout horizon [steps].
+P_MGRID, P_CBRAKE, P_VREST, P_HSTEPS = 25, 26, 27, 28
+# Timing the torque is certified for: 0 = as applied at once (after the guard's own delay
+# compensation), 1 = both at once and one step late (unknown master, the default).
+P_TIMING = 29
+# Bisection steps of the line search between the backup torque and the goal torque.
+P_LSITER = 30
+# 1: accept an action only when the backup plan from its next state is safe (the guard);
+# 0: accept on the stopping-path certificate of the next state alone (the paper, the foil).
+P_ROLLOUT = 31
+P_SIZE = 32
 
 CERTIFIED, UNDECIDED, INFEASIBLE = 1, 0, -1
 

@@ -10,7 +10,8 @@ import numpy as np
 from . import certificate as C
 from .dynamics import posture_grid, zoh_step
 from .params import ArmParams, GuardParams, Limits
-from .search import brake_torque, computed_torque, guard_step
+from .backup import backup_torque
+from .search import computed_torque, guard_step
 
 __all__ = ["Mode", "State", "Reference", "Command", "IntervalGuard", "default_margins",
            "max_acceleration", "validate_inputs", "safe_torque"]
@@ -118,12 +119,13 @@ def validate_inputs(q, dq, limits: Limits, tol: float = POSITION_TOLERANCE) -> s
 
 
 def safe_torque(P, q, dq) -> np.ndarray:
-    """The defined output of mode 3 [N·m]: proportional braking toward rest when the state
-    is finite (speeds clipped to ±1e3 rad/s first), zero torque when it is not."""
+    """The defined output of mode 3 [N·m]: the backup plan's braking (each joint as hard as
+    the coupled torque limits allow, :func:`guard.backup.backup_torque`) when the state is
+    finite (speeds clipped to ±1e3 rad/s first), zero torque when it is not."""
     if not all(math.isfinite(v) for v in (*q, *dq)):
         return np.zeros(2)
-    return np.array(brake_torque(P, float(q[0]), float(q[1]),
-                                 float(np.clip(dq[0], -1e3, 1e3)), float(np.clip(dq[1], -1e3, 1e3))))
+    return np.array(backup_torque(P, float(q[0]), float(q[1]),
+                                  float(np.clip(dq[0], -1e3, 1e3)), float(np.clip(dq[1], -1e3, 1e3))))
 
 
 def param_vector(arm: ArmParams, limits: Limits, dt: float, kp: float = 400.0,
@@ -148,6 +150,17 @@ def param_vector(arm: ArmParams, limits: Limits, dt: float, kp: float = 400.0,
     P[C.P_BUDGET] = 200
     P[C.P_DEPTH] = 4
     P[C.P_REFINE] = 12
+    nsub = P[C.P_NSUB]
+    # Positions are checked on the integration grid: between two grid points a joint can
+    # turn around and go further by at most a_max h²/8 (docs/design.md §4.3).
+    h = dt / nsub
+    P[C.P_MGRID] = margin + max_acceleration(arm, limits) * h * h / 8.0
+    P[C.P_CBRAKE] = 0.25
+    P[C.P_VREST] = 1e-6
+    P[C.P_HSTEPS] = min(20000, math.ceil(10.0 / dt))
+    P[C.P_TIMING] = 0.0
+    P[C.P_LSITER] = 8
+    P[C.P_ROLLOUT] = 1.0
     return P
 
 
@@ -186,21 +199,31 @@ class IntervalGuard:
         P[C.P_DEPTH] = params.max_cell_depth
         P[C.P_OBJ] = 0.0 if params.objective == "nominal" else 1.0
         P[C.P_REFINE] = params.refine_iters
+        # Unknown master ordering (-1): certify each torque for both timings.
+        P[C.P_TIMING] = 1.0 if params.delay_steps < 0 else 0.0
         self.P = P
         self.reset()
 
     def reset(self) -> None:
         """Forget the torque history (delay compensation)."""
-        self._pending = [(0.0, 0.0)] * self.params.delay_steps
+        self._pending = [(0.0, 0.0)] * max(0, self.params.delay_steps)
+        # Torques output at the last two steps and the state measured at the last one: a
+        # master of unknown ordering is identified from them (:meth:`_identify`).
+        self._last = (0.0, 0.0)
+        self._last2 = (0.0, 0.0)
+        self._x_prev = None
+        self.timing = 1 if self.params.delay_steps < 0 else 0
         self._r = np.zeros(8)
 
     def warmup(self) -> None:
         """Compile (or load from cache) the numba kernels; no state is changed."""
         q = np.array(self.limits.q_min) * 0.5 + np.array(self.limits.q_max) * 0.5
         r = np.array([q[0], q[1], 0.0, 0.0, 0.0, 0.0, q[0], q[1]])
-        guard_step(self.P, q[0], q[1], 0.0, 0.0, r, 0.0, 0.0, False, 0.0)
-        guard_step(self.P, self.limits.q_max[0] - 1e-3, q[1], 0.5, 0.0, r, 1e3, 0.0, True, 0.0)
-        brake_torque(self.P, q[0], q[1], 0.0, 0.0)
+        for timing in (0, 1, 2):
+            guard_step(self.P, q[0], q[1], 0.0, 0.0, r, 0.0, 0.0, False, 0.0, 0.0, 0.0, timing)
+            guard_step(self.P, self.limits.q_max[0] - 1e-3, q[1], 0.5, 0.0, r, 1e3, 0.0, True,
+                       0.0, 0.0, 0.0, timing)
+        backup_torque(self.P, q[0], q[1], 0.0, 0.0)
         zoh_step(self.P, q[0], q[1], 0.0, 0.0, 0.0, 0.0, self.dt, 2)
 
     def nominal(self, q, dq, ref: Reference) -> tuple[float, float]:
@@ -230,6 +253,8 @@ class IntervalGuard:
             bad = "non-finite reference or nominal torque"
         if bad:
             return self._safe_output((q1, q2), (v1, v2), bad)
+        if self.timing == 1:
+            self._identify(q1, q2, v1, v2)
         shift = 0.0
         if self._pending:
             P = self.P
@@ -239,14 +264,53 @@ class IntervalGuard:
                                               int(P[C.P_NSUB]))
                 shift += self.dt
         t1, t2, mode, boxes, raw1, raw2 = guard_step(self.P, q1, q2, v1, v2, r, tn1, tn2,
-                                                     use_tn, shift)
+                                                     use_tn, shift, *self._last, self.timing)
+        self._remember(q1, q2, v1, v2, t1, t2)
         if self._pending:
             self._pending = self._pending[1:] + [(t1, t2)]
         return Command(np.array((t1, t2)), _MODES[mode], boxes, np.array((raw1, raw2)))
 
+    def _remember(self, q1, q2, v1, v2, t1, t2) -> None:
+        self._last2 = self._last
+        self._last = (t1, t2)
+        self._x_prev = (q1, q2, v1, v2)
+
+    #: Identification of the master's ordering: the measured state must match one timing's
+    #: prediction to within this fraction of the gap between the two predictions, and miss
+    #: the other's by at least half the gap; the gap must exceed ``_ID_GAP`` [rad, rad/s].
+    _ID_MATCH = 1e-3
+    _ID_GAP = 1e-7
+
+    def _identify(self, q1, q2, v1, v2) -> None:
+        """Lock the timing (0 at once, 2 one step late) once the measurement tells them apart.
+
+        The state now was produced by the torque the guard output last (Gauss–Seidel) or the
+        one before (Jacobi). When the two predictions differ clearly and the measurement
+        matches one and misses the other, the other timing is ruled out for the rest of the
+        run (until :meth:`reset`). With noise or model error above the gap nothing is ruled
+        out and both timings stay certified.
+        """
+        if self._x_prev is None or not all(map(math.isfinite, self._x_prev)):
+            return
+        P = self.P
+        nsub = int(P[C.P_NSUB])
+        x = np.array((q1, q2, v1, v2))
+        gs = np.array(zoh_step(P, *self._x_prev, *self._last, self.dt, nsub)[:4])
+        jac = np.array(zoh_step(P, *self._x_prev, *self._last2, self.dt, nsub)[:4])
+        gap = float(np.max(np.abs(gs - jac)))
+        if gap <= self._ID_GAP:
+            return
+        e_gs = float(np.max(np.abs(x - gs)))
+        e_j = float(np.max(np.abs(x - jac)))
+        if e_gs <= self._ID_MATCH * gap and e_j >= 0.5 * gap:
+            self.timing = 0
+        elif e_j <= self._ID_MATCH * gap and e_gs >= 0.5 * gap:
+            self.timing = 2
+
     def _safe_output(self, q, dq, why: str) -> Command:
         """Mode 3: brake toward rest if the state is finite, else zero torque."""
         tau = safe_torque(self.P, q, dq)
+        self._remember(*q, *dq, float(tau[0]), float(tau[1]))
         if self._pending:
             self._pending = self._pending[1:] + [(float(tau[0]), float(tau[1]))]
         return Command(tau, Mode.BAD_INPUT, 0, tau.copy(), why)

@@ -133,7 +133,9 @@ class GuardParams:
     stop_margin : float or None
         Extra margin of the stopping target [rad]; ``None`` gives ``a_max δt²/32``.
     delay_steps : int
-        Steps of actuation delay the master adds (1 for a Jacobi master).
+        Steps of actuation delay the master adds, when known: 0 for a Gauss–Seidel master
+        (guard stepped before the plant), 1 for a Jacobi master. The default, −1, is for an
+        unknown master: every torque is certified both applied at once and one step late.
     max_boxes : int
         Box budget of one branch-and-bound call.
     max_cell_depth : int
@@ -150,7 +152,7 @@ class GuardParams:
     eps: float = 1e-3
     margin: float | None = None
     stop_margin: float | None = None
-    delay_steps: int = 0
+    delay_steps: int = -1
     max_boxes: int = 200
     max_cell_depth: int = 4
     objective: str = "nominal"
@@ -164,7 +166,9 @@ class GuardParams:
             v = getattr(self, n)
             if v is not None and not (math.isfinite(v) and v >= 0):
                 raise ValueError(f"GuardParams.{n} must be >= 0 or None, got {v!r}")
-        for n in ("delay_steps", "max_boxes", "max_cell_depth", "refine_iters"):
+        if not isinstance(self.delay_steps, (int, np.integer)) or not -1 <= self.delay_steps <= 100:
+            raise ValueError(f"GuardParams.delay_steps must be an integer in -1..100, got {self.delay_steps!r}")
+        for n in ("max_boxes", "max_cell_depth", "refine_iters"):
             v = getattr(self, n)
             if not isinstance(v, (int, np.integer)) or v < 0:
                 raise ValueError(f"GuardParams.{n} must be a non-negative integer, got {v!r}")

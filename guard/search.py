@@ -12,9 +12,15 @@ One guard step, from the measured state and the nominal torque:
    sampled at the corners of the torque box and inflated.
 3. The first certified box popped is optimal; its best point is pushed toward the target by
    point bisection, then re-certified on the *exact* ZOH step before it is used (mode 1).
-4. Else stay on the current stopping ray (the previous step's certified path, DESIGN §3
-   "No valid box"), re-certified the same way (mode 1).
-5. Else brake as hard as the torque limits allow (mode 2, reported).
+4. Line search between the backup plan's torque and the goal torque (mode 1): the backup
+   torque is certified by the previous step's plan (docs/design.md §4), so a certified
+   action exists at every step.
+5. Else apply the backup torque anyway (mode 2, reported): position-aware braking, each
+   joint as hard as the coupled limits allow.
+
+"Certified" (:func:`accept`) means: the held step stays inside the limits and the backup
+plan from the state it reaches is safe (:func:`guard.backup.rollout`), for every timing
+the guard was told to cover.
 """
 from __future__ import annotations
 
@@ -23,8 +29,11 @@ import math
 import numpy as np
 from numba import njit
 
+from .backup import accel_scales, backup_torque, limit_weights, pick_accel, rollout, step_inside
 from .certificate import (P_BUDGET, P_DT, P_EPS, P_KP, P_KV, P_MHARD, P_MSTOP, P_NSUB,
-                          P_OBJ, P_QMAX1, P_QMIN1, P_REFINE, P_TMAX1, P_VMAX1, certify_state)
+                          P_LSITER, P_OBJ, P_QMAX1, P_QMIN1, P_REFINE, P_ROLLOUT,
+                          P_TMAX1,
+                          P_VMAX1, certify_state)
 from .dynamics import bias, mass_matrix, solve2, zoh_step
 from .interval import add, scale
 
@@ -227,9 +236,43 @@ def ray_candidate(P, q1, q2, dq1, dq2, cq, cv):
 
 
 @njit(cache=True)
-def guard_kernel(P, q1, q2, dq1, dq2, tn1, tn2, qn1, qn2):
+def accept(P, q1, q2, dq1, dq2, t1, t2, xj, bj, timing):
+    """Is holding torque ``t`` over the next step certified? (docs/design.md §4)
+
+    Guard (``P_ROLLOUT = 1``): the held step stays inside the limits and the backup plan
+    from the state it reaches is safe (:func:`guard.backup.rollout`), when ``timing`` is 0
+    (torque applied at once) or 1 (unknown); when the master applies ``t`` one step late
+    (``timing`` 2 or 1): from ``xj`` (the state the pending torque leads to) the step under
+    ``t`` stays inside and the lagged plan, starting with ``bj`` (the backup torque the
+    guard outputs at ``xj``), is safe.
+    Foil (``P_ROLLOUT = 0``): the exact step's end state has a certified stopping path.
+    """
+    if P[P_ROLLOUT] == 0.0:
+        return exact_check(P, q1, q2, dq1, dq2, t1, t2) == 1
+    if timing != 2:
+        ok, n1, n2, w1, w2 = step_inside(P, q1, q2, dq1, dq2, t1, t2)
+        if not ok:
+            return False
+        safe, _ = rollout(P, n1, n2, w1, w2, 0, 0.0, 0.0)
+        if not safe:
+            return False
+    if timing != 0:
+        ok, n1, n2, w1, w2 = step_inside(P, xj[0], xj[1], xj[2], xj[3], t1, t2)
+        if not ok:
+            return False
+        safe, _ = rollout(P, n1, n2, w1, w2, 1, bj[0], bj[1])
+        if not safe:
+            return False
+    return True
+
+
+@njit(cache=True)
+def guard_kernel(P, q1, q2, dq1, dq2, tn1, tn2, qn1, qn2, pu1, pu2, timing):
     """One guard step. ``tn`` is the nominal torque [N·m] (unclipped), ``qn`` the reference
-    position at ``t + δt`` [rad] (used by the paper's objective, eq 30).
+    position at ``t + δt`` [rad] (used by the paper's objective, eq 30), ``pu`` the torque
+    the guard output at the previous step [N·m] (what a Jacobi master applies now),
+    ``timing`` the master's ordering as far as known: 0 torque applied at once, 2 one step
+    late, 1 unknown (certify both).
 
     Returns ``(tau1, tau2, mode, boxes, w1, w2)``.
     """
@@ -241,14 +284,21 @@ def guard_kernel(P, q1, q2, dq1, dq2, tn1, tn2, qn1, qn2):
     h1, h2 = bias(P, q1, q2, dq1, dq2)
     base1 = h1 - (m11 * dq1 + m12 * dq2) * idt
     base2 = h2 - (m12 * dq1 + m22 * dq2) * idt
+    # The Jacobi world: where the pending torque takes the arm, and what the backup would
+    # output there (the first torque of the lagged plan).
+    xj = np.zeros(4)
+    bj = np.zeros(2)
+    if timing != 0 and P[P_ROLLOUT] != 0.0:
+        zj = zoh_step(P, q1, q2, dq1, dq2, pu1, pu2, dt, int(P[P_NSUB]))
+        xj[0], xj[1], xj[2], xj[3] = zj[0], zj[1], zj[2], zj[3]
+        bj[0], bj[1] = backup_torque(P, xj[0], xj[1], xj[2], xj[3])
 
     tc1 = _clip(tn1, -tm1, tm1)
     tc2 = _clip(tn2, -tm2, tm2)
     a1, a2 = solve2(m11, m12, m22, tc1 - h1, tc2 - h2)
-    zn = zoh_step(P, q1, q2, dq1, dq2, tc1, tc2, dt, int(P[P_NSUB]))
-    if check_step(P, zn) == 1:
+    if accept(P, q1, q2, dq1, dq2, tc1, tc2, xj, bj, timing):
         return tc1, tc2, MODE_NOMINAL, 0, dq1 + a1 * dt, dq2 + a2 * dt
-
+    zn = zoh_step(P, q1, q2, dq1, dq2, tc1, tc2, dt, int(P[P_NSUB]))
     cq, cv = _corrections(P, q1, q2, dq1, dq2, m11, m12, m22, h1, h2, tc1, tc2, zn)
 
     # Q0: hull of the torque parallelogram (eq 13–14 done right), velocity and position limits.
@@ -328,152 +378,189 @@ def guard_kernel(P, q1, q2, dq1, dq2, tn1, tn2, qn1, qn2):
             b1, b2 = yr1, yr2
             best = (yr1 - wt1) ** 2 + (yr2 - wt2) ** 2
     if nonempty:
-        budget = int(P[P_BUDGET])
-        cap = 2 * budget + 2
-        L1 = np.empty(cap)
-        H1 = np.empty(cap)
-        L2 = np.empty(cap)
-        H2 = np.empty(cap)
-        LB = np.empty(cap)
-        L1[0], H1[0], L2[0], H2[0] = lo1, hi1, lo2, hi2
-        LB[0] = _lb(wt1, wt2, lo1, hi1, lo2, hi2)
-        n = 1
-        eps = P[P_EPS]
-        while n > 0 and boxes < budget:
-            k = 0
-            for j in range(1, n):
-                if LB[j] < LB[k]:
-                    k = j
-            lbk = LB[k]
-            # No box left can beat the incumbent by more than ε (in velocity distance).
-            if found and lbk >= (math.sqrt(best) - eps) ** 2:
-                break
-            l1, u1, l2, u2 = L1[k], H1[k], L2[k], H2[k]
-            n -= 1
-            L1[k], H1[k], L2[k], H2[k], LB[k] = L1[n], H1[n], L2[n], H2[n], LB[n]
-            boxes += 1
-            f = certify_box(P, q1, q2, dq1, dq2, m11, m12, m22, base1, base2,
-                            l1, u1, l2, u2, cq, cv)
-            c1 = _clip(wt1, l1, u1)
-            c2 = _clip(wt2, l2, u2)
-            if f == -1:
-                continue
-            if f == 0 and (l1 < u1 or l2 < u2):
-                # The box's best point is the most it can offer: certify that point alone.
-                boxes += 1
-                if certify_box(P, q1, q2, dq1, dq2, m11, m12, m22, base1, base2,
-                               c1, c1, c2, c2, cq, cv) == 1:
-                    f = 1
-            if f == 1:
-                if lbk < best:
-                    best = lbk
-                    b1, b2 = c1, c2
-                    found = True
-                continue
-            if max(u1 - l1, u2 - l2) < eps:
-                continue
-            for half in range(2):
-                if u1 - l1 >= u2 - l2:
-                    m = 0.5 * (l1 + u1)
-                    c1l, c1h, c2l, c2h = (l1, m, l2, u2) if half == 0 else (m, u1, l2, u2)
-                else:
-                    m = 0.5 * (l2 + u2)
-                    c1l, c1h, c2l, c2h = (l1, u1, l2, m) if half == 0 else (l1, u1, m, u2)
-                c1l, c1h, c2l, c2h, ok = contract_torque(P, m11, m12, m22, base1, base2,
-                                                         c1l, c1h, c2l, c2h)
-                if ok:
-                    L1[n], H1[n], L2[n], H2[n] = c1l, c1h, c2l, c2h
-                    LB[n] = _lb(wt1, wt2, c1l, c1h, c2l, c2h)
-                    n += 1
+        found, b1, b2, best, boxes = _branch_and_bound(
+            P, q1, q2, dq1, dq2, m11, m12, m22, base1, base2, cq, cv,
+            lo1, hi1, lo2, hi2, wt1, wt2, found, b1, b2, best, boxes)
 
+    # The best action found so far (torque, next Euler velocity, objective).
+    have = False
+    bt1 = bt2 = bw1 = bw2 = 0.0
+    bobj = np.inf
     if found:
-        # Push each coordinate toward its (Q0-clipped) target by point bisection: boxes
-        # explore the certified set at ε, but a point certificate is cheap and exact in w,
-        # and a deterministic end point keeps the torque from jittering step to step.
-        g1 = _clip(wt1, lo1, hi1)
-        g2 = _clip(wt2, lo2, hi2)
-        r1_ = b1
-        r2_ = b2
-        for sweep in range(2):
-            for i in range(2):
-                cur = r1_ if i == 0 else r2_
-                goal = g1 if i == 0 else g2
-                if cur == goal:
-                    continue
-                tlo = cur
-                thi = goal
-                for it in range(int(P[P_REFINE])):
-                    c = goal if it == 0 else 0.5 * (tlo + thi)
-                    c1 = c if i == 0 else r1_
-                    c2 = c if i == 1 else r2_
-                    boxes += 1
-                    if certify_box(P, q1, q2, dq1, dq2, m11, m12, m22, base1, base2,
-                                   c1, c1, c2, c2, cq, cv) == 1:
-                        tlo = c
-                        if it == 0:
-                            break
-                    else:
-                        thi = c
-                if i == 0:
-                    r1_ = tlo
-                else:
-                    r2_ = tlo
+        r1_, r2_, boxes = _refine(P, q1, q2, dq1, dq2, m11, m12, m22, base1, base2, cq, cv,
+                                  _clip(wt1, lo1, hi1), _clip(wt2, lo2, hi2), b1, b2, boxes)
         for attempt in range(2):
             c1 = r1_ if attempt == 0 else b1
             c2 = r2_ if attempt == 0 else b2
             t1 = _clip(base1 + (m11 * c1 + m12 * c2) * idt, -tm1, tm1)
             t2 = _clip(base2 + (m12 * c1 + m22 * c2) * idt, -tm2, tm2)
-            if exact_check(P, q1, q2, dq1, dq2, t1, t2) == 1:
-                return t1, t2, MODE_RESCHEDULED, boxes, c1, c2
+            boxes += 1
+            if accept(P, q1, q2, dq1, dq2, t1, t2, xj, bj, timing):
+                have = True
+                bt1, bt2, bw1, bw2 = t1, t2, c1, c2
+                bobj = (c1 - wt1) ** 2 + (c2 - wt2) ** 2
+                break
             if r1_ == b1 and r2_ == b2:
                 break
 
-    # Stay on the current stopping ray (certified at the previous step).
-    t1 = _clip(base1 + (m11 * yr1 + m12 * yr2) * idt, -tm1, tm1)
-    t2 = _clip(base2 + (m12 * yr1 + m22 * yr2) * idt, -tm2, tm2)
-    Pr = P
-    if in_buffer:
-        Pr = P.copy()
-        Pr[P_MSTOP] = 0.0
-    if exact_check(Pr, q1, q2, dq1, dq2, t1, t2) == 1:
-        return t1, t2, MODE_RESCHEDULED, boxes, yr1, yr2
+    if P[P_ROLLOUT] == 0.0:
+        # The foil: stay on the current stopping ray, certified as the paper would.
+        if not have:
+            t1 = _clip(base1 + (m11 * yr1 + m12 * yr2) * idt, -tm1, tm1)
+            t2 = _clip(base2 + (m12 * yr1 + m22 * yr2) * idt, -tm2, tm2)
+            Pr = P
+            if in_buffer:
+                Pr = P.copy()
+                Pr[P_MSTOP] = 0.0
+            if exact_check(Pr, q1, q2, dq1, dq2, t1, t2) == 1:
+                return t1, t2, MODE_RESCHEDULED, boxes, yr1, yr2
+    else:
+        # Line search between the backup torque (certified through the previous step's
+        # plan) and the goal torque: the most of the goal the plan allows.
+        ub1, ub2 = backup_torque(P, q1, q2, dq1, dq2)
+        boxes += 1
+        if accept(P, q1, q2, dq1, dq2, ub1, ub2, xj, bj, timing):
+            # The goal: the realizable acceleration nearest the target's, never pushing a
+            # joint toward a limit to get another one closer (clipping each torque alone
+            # would change the direction of the motion).
+            ga = np.empty(2)
+            ga[0] = (wt1 - dq1) * idt
+            ga[1] = (wt2 - dq2) * idt
+            sc1, sc2 = accel_scales(m11, m12, m22, tm1, tm2)
+            wlo, whi = limit_weights(P, q1, q2, wt1, wt2, sc1, sc2)
+            ga1, ga2 = pick_accel(m11, m12, m22, h1, h2, tm1, tm2, ga, ga, wlo, whi, np.zeros(2))
+            g1 = _clip(m11 * ga1 + m12 * ga2 + h1, -tm1, tm1)
+            g2 = _clip(m12 * ga1 + m22 * ga2 + h2, -tm2, tm2)
+            slo = 0.0
+            shi = 1.0
+            for it in range(int(P[P_LSITER])):
+                s = 1.0 if it == 0 else 0.5 * (slo + shi)
+                boxes += 1
+                if accept(P, q1, q2, dq1, dq2, ub1 + s * (g1 - ub1), ub2 + s * (g2 - ub2),
+                          xj, bj, timing):
+                    slo = s
+                    if it == 0:
+                        break
+                else:
+                    shi = s
+            t1 = ub1 + slo * (g1 - ub1)
+            t2 = ub2 + slo * (g2 - ub2)
+            e1, e2 = solve2(m11, m12, m22, t1 - h1, t2 - h2)
+            c1 = dq1 + e1 * dt
+            c2 = dq2 + e2 * dt
+            obj = (c1 - wt1) ** 2 + (c2 - wt2) ** 2
+            if obj < bobj:
+                have = True
+                bt1, bt2, bw1, bw2, bobj = t1, t2, c1, c2, obj
+    if have:
+        return bt1, bt2, MODE_RESCHEDULED, boxes, bw1, bw2
 
-    # Fallback: brake toward rest as hard as the limits allow.
-    t1, t2 = brake_torque(P, q1, q2, dq1, dq2)
+    # Fallback: the braking policy itself, uncertified (reported as mode 2).
+    t1, t2 = backup_torque(P, q1, q2, dq1, dq2)
     return t1, t2, MODE_FALLBACK, boxes, 0.0, 0.0
 
 
 @njit(cache=True)
-def brake_torque(P, q1, q2, dq1, dq2):
-    """Proportional braking toward rest within the torque limits [N·m].
-
-    ``τ(s) = h + s M (−q̇/δt)`` decelerates every joint by the same fraction ``s`` of a
-    one-step stop; the largest ``s ∈ [0, 1]`` inside the limits is used. Unlike clipping
-    each joint's stopping torque, this never accelerates a joint (through the coupling of
-    M) that was at rest. If even holding (``s = 0``) exceeds a limit, the hold is clipped.
-    """
-    m11, m12, m22 = mass_matrix(P, q2)
-    h1, h2 = bias(P, q1, q2, dq1, dq2)
-    idt = 1.0 / P[P_DT]
-    d1 = -(m11 * dq1 + m12 * dq2) * idt
-    d2 = -(m12 * dq1 + m22 * dq2) * idt
-    smax = 1.0
-    for i in range(2):
-        h = h1 if i == 0 else h2
-        d = d1 if i == 0 else d2
-        tm = P[P_TMAX1 + i]
-        if d > 0.0:
-            smax = min(smax, (tm - h) / d)
-        elif d < 0.0:
-            smax = min(smax, (-tm - h) / d)
-    smax = max(smax, 0.0)
-    t1 = _clip(h1 + smax * d1, -P[P_TMAX1], P[P_TMAX1])
-    t2 = _clip(h2 + smax * d2, -P[P_TMAX1 + 1], P[P_TMAX1 + 1])
-    return t1, t2
+def _branch_and_bound(P, q1, q2, dq1, dq2, m11, m12, m22, base1, base2, cq, cv,
+                      lo1, hi1, lo2, hi2, wt1, wt2, found, b1, b2, best, boxes):
+    """Best-first branch-and-bound over boxes of the next Euler velocity (paper §IV-B),
+    ordered by the objective's exact lower bound; returns the incumbent."""
+    budget = int(P[P_BUDGET])
+    cap = 2 * budget + 2
+    L1 = np.empty(cap)
+    H1 = np.empty(cap)
+    L2 = np.empty(cap)
+    H2 = np.empty(cap)
+    LB = np.empty(cap)
+    L1[0], H1[0], L2[0], H2[0] = lo1, hi1, lo2, hi2
+    LB[0] = _lb(wt1, wt2, lo1, hi1, lo2, hi2)
+    n = 1
+    eps = P[P_EPS]
+    while n > 0 and boxes < budget:
+        k = 0
+        for j in range(1, n):
+            if LB[j] < LB[k]:
+                k = j
+        lbk = LB[k]
+        # No box left can beat the incumbent by more than ε (in velocity distance).
+        if found and lbk >= (math.sqrt(best) - eps) ** 2:
+            break
+        l1, u1, l2, u2 = L1[k], H1[k], L2[k], H2[k]
+        n -= 1
+        L1[k], H1[k], L2[k], H2[k], LB[k] = L1[n], H1[n], L2[n], H2[n], LB[n]
+        boxes += 1
+        f = certify_box(P, q1, q2, dq1, dq2, m11, m12, m22, base1, base2,
+                        l1, u1, l2, u2, cq, cv)
+        c1 = _clip(wt1, l1, u1)
+        c2 = _clip(wt2, l2, u2)
+        if f == -1:
+            continue
+        if f == 0 and (l1 < u1 or l2 < u2):
+            # The box's best point is the most it can offer: certify that point alone.
+            boxes += 1
+            if certify_box(P, q1, q2, dq1, dq2, m11, m12, m22, base1, base2,
+                           c1, c1, c2, c2, cq, cv) == 1:
+                f = 1
+        if f == 1:
+            if lbk < best:
+                best = lbk
+                b1, b2 = c1, c2
+                found = True
+            continue
+        if max(u1 - l1, u2 - l2) < eps:
+            continue
+        for half in range(2):
+            if u1 - l1 >= u2 - l2:
+                m = 0.5 * (l1 + u1)
+                c1l, c1h, c2l, c2h = (l1, m, l2, u2) if half == 0 else (m, u1, l2, u2)
+            else:
+                m = 0.5 * (l2 + u2)
+                c1l, c1h, c2l, c2h = (l1, u1, l2, m) if half == 0 else (l1, u1, m, u2)
+            c1l, c1h, c2l, c2h, ok = contract_torque(P, m11, m12, m22, base1, base2,
+                                                     c1l, c1h, c2l, c2h)
+            if ok:
+                L1[n], H1[n], L2[n], H2[n] = c1l, c1h, c2l, c2h
+                LB[n] = _lb(wt1, wt2, c1l, c1h, c2l, c2h)
+                n += 1
+    return found, b1, b2, best, boxes
 
 
 @njit(cache=True)
-def guard_step(P, q1, q2, dq1, dq2, r, tn1, tn2, use_tn, shift):
+def _refine(P, q1, q2, dq1, dq2, m11, m12, m22, base1, base2, cq, cv, g1, g2, b1, b2, boxes):
+    """Push each coordinate of the incumbent toward its (Q0-clipped) target by point
+    bisection: boxes explore the certified set at ε, but a point certificate is cheap and
+    exact in w, and a deterministic end point keeps the torque from jittering."""
+    r1_ = b1
+    r2_ = b2
+    for sweep in range(2):
+        for i in range(2):
+            cur = r1_ if i == 0 else r2_
+            goal = g1 if i == 0 else g2
+            if cur == goal:
+                continue
+            tlo = cur
+            thi = goal
+            for it in range(int(P[P_REFINE])):
+                c = goal if it == 0 else 0.5 * (tlo + thi)
+                c1 = c if i == 0 else r1_
+                c2 = c if i == 1 else r2_
+                boxes += 1
+                if certify_box(P, q1, q2, dq1, dq2, m11, m12, m22, base1, base2,
+                               c1, c1, c2, c2, cq, cv) == 1:
+                    tlo = c
+                    if it == 0:
+                        break
+                else:
+                    thi = c
+            if i == 0:
+                r1_ = tlo
+            else:
+                r2_ = tlo
+    return r1_, r2_, boxes
+
+
+@njit(cache=True)
+def guard_step(P, q1, q2, dq1, dq2, r, tn1, tn2, use_tn, shift, pu1, pu2, timing):
     """Clamp the measurement, form the nominal torque, run :func:`guard_kernel`.
 
     ``r`` holds the reference at t: ``[q1, q2, dq1, dq2, ddq1, ddq2, q1_next, q2_next]``;
@@ -498,7 +585,8 @@ def guard_step(P, q1, q2, dq1, dq2, r, tn1, tn2, use_tn, shift):
                                    r[0] + r[2] * s + 0.5 * r[4] * s * s,
                                    r[1] + r[3] * s + 0.5 * r[5] * s * s,
                                    r[2] + r[4] * s, r[3] + r[5] * s, r[4], r[5])
-    t1, t2, mode, boxes, _, _ = guard_kernel(P, q1, q2, dq1, dq2, tn1, tn2, qn1, qn2)
+    t1, t2, mode, boxes, _, _ = guard_kernel(P, q1, q2, dq1, dq2, tn1, tn2, qn1, qn2,
+                                             pu1, pu2, timing)
     if mode == MODE_NOMINAL:
         return t1, t2, mode, boxes, tn1, tn2
     return t1, t2, mode, boxes, t1, t2

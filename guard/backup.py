@@ -1,0 +1,235 @@
+"""The backup plan: a braking policy executed with held torques, and its rollout certificate.
+
+Recursive feasibility (docs/design.md §4) rests on one object: a deterministic braking
+policy ``β(x)`` that the guard itself executes, one held torque per control period, when it
+has nothing better. A state ``x`` is *safe* when the rollout of ``β`` from ``x`` -- the very
+sequence of held torques the guard would apply, integrated on the guard's model -- comes to
+rest inside the limits (less the hard margin) without exceeding a torque or speed limit.
+
+If an action ``u`` at step k leads to a safe ``x_{k+1}``, then at step k+1 the action
+``β(x_{k+1})`` leads to the rollout's next state, whose rollout is the tail of the one
+already checked: a certified continuation exists at every step, by construction.
+
+``β`` brakes every joint as hard as the *coupled* torque limits allow (a 2-D linear
+programme over the parallelogram of realizable accelerations), never accelerates a joint,
+and caps each joint's deceleration at ``c |q̇| / δt`` (``c = 1/4``): the stop then also
+converges when the master applies every torque one step late (the lagged recurrence
+``v⁺ = v − c v⁻`` has the double root 1/2), which the Jacobi rollout checks.
+"""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from .certificate import (P_CBRAKE, P_DT, P_HSTEPS, P_MGRID, P_NSUB, P_QMAX1, P_QMIN1,
+                          P_TMAX1, P_VMAX1, P_VREST)
+from .dynamics import bias, mass_matrix, zoh_step
+
+__all__ = ["pick_accel", "limit_weights", "backup_accel", "backup_torque", "rollout",
+           "step_inside"]
+
+
+@njit(cache=True, inline="always")
+def _penalty(a, lo, hi, w_lo, w_hi):
+    if a < lo:
+        return (lo - a) * w_lo
+    if a > hi:
+        return (a - hi) * w_hi
+    return 0.0
+
+
+@njit(cache=True)
+def pick_accel(m11, m12, m22, h1, h2, tm1, tm2, blo, bhi, wlo, whi, tgt):
+    """The realizable acceleration [rad/s²] nearest a box of wanted ones, most braking first.
+
+    The realizable accelerations form the parallelogram ``A = {a : |M a + h| ≤ τ_max}``.
+    Returns the point of ``A`` that minimizes ``Σ_i`` (distance of ``a_i`` below ``blo_i``
+    × ``wlo_i`` + above ``bhi_i`` × ``whi_i``), and among those maximizes ``Σ a_i / tgt_i``
+    (``tgt_i ≠ 0``). Exact: the optimum lies among the vertices of ``A``, the corners of the
+    box and the crossings of ``A``'s edges with the box's lines, which are all enumerated.
+    """
+    det = m11 * m22 - m12 * m12
+    i11 = m22 / det
+    i12 = -m12 / det
+    i22 = m11 / det
+    vx = np.empty(4)
+    vy = np.empty(4)
+    for k in range(4):
+        # corners of the torque box in cyclic order, so that A's edges are (k, k+1)
+        t1 = tm1 if (k == 1 or k == 2) else -tm1
+        t2 = tm2 if k >= 2 else -tm2
+        vx[k] = i11 * (t1 - h1) + i12 * (t2 - h2)
+        vy[k] = i12 * (t1 - h1) + i22 * (t2 - h2)
+    best_pen = np.inf
+    best_rew = -np.inf
+    bx = 0.0
+    by = 0.0
+    for n in range(4 + 4 + 16):
+        ok = True
+        if n < 4:
+            ax, ay = vx[n], vy[n]
+        elif n < 8:
+            ax = blo[0] if (n - 4) & 1 else bhi[0]
+            ay = blo[1] if (n - 4) & 2 else bhi[1]
+            t1 = m11 * ax + m12 * ay + h1
+            t2 = m12 * ax + m22 * ay + h2
+            ok = abs(t1) <= tm1 * (1.0 + 1e-12) and abs(t2) <= tm2 * (1.0 + 1e-12)
+        else:
+            e = (n - 8) // 4
+            ln = (n - 8) % 4
+            x0, y0 = vx[e], vy[e]
+            x1, y1 = vx[(e + 1) % 4], vy[(e + 1) % 4]
+            j = ln // 2
+            val = blo[j] if ln % 2 == 0 else bhi[j]
+            p0 = x0 if j == 0 else y0
+            p1 = x1 if j == 0 else y1
+            ax = ay = 0.0
+            if p1 == p0:
+                ok = False
+            else:
+                s = (val - p0) / (p1 - p0)
+                ok = 0.0 <= s <= 1.0
+                ax = x0 + s * (x1 - x0)
+                ay = y0 + s * (y1 - y0)
+        if not ok:
+            continue
+        pen = (_penalty(ax, blo[0], bhi[0], wlo[0], whi[0])
+               + _penalty(ay, blo[1], bhi[1], wlo[1], whi[1]))
+        rew = 0.0
+        if tgt[0] != 0.0:
+            rew += ax / tgt[0]
+        if tgt[1] != 0.0:
+            rew += ay / tgt[1]
+        tie = 1e-12 * (1.0 + best_pen)
+        if pen < best_pen - tie or (pen <= best_pen + tie and rew > best_rew):
+            best_pen = pen
+            best_rew = rew
+            bx = ax
+            by = ay
+    return bx, by
+
+
+@njit(cache=True)
+def limit_weights(P, q1, q2, v1, v2, scale1, scale2):
+    """Penalty weights ``(wlo, whi)`` per joint: ×1000 on the side that pushes the joint
+    toward the limit it moves to (at rest: the nearer one), each divided by ``scale_i``."""
+    wlo = np.ones(2)
+    whi = np.ones(2)
+    vrest = P[P_VREST]
+    for i in range(2):
+        q = q1 if i == 0 else q2
+        v = v1 if i == 0 else v2
+        up_bad = v > vrest or (abs(v) <= vrest and
+                               P[P_QMAX1 + 2 * i] - q < q - P[P_QMIN1 + 2 * i])
+        if up_bad:
+            whi[i] = 1e3
+        else:
+            wlo[i] = 1e3
+        sc = scale1 if i == 0 else scale2
+        wlo[i] /= sc
+        whi[i] /= sc
+    return wlo, whi
+
+
+@njit(cache=True, inline="always")
+def accel_scales(m11, m12, m22, tm1, tm2):
+    """Half-widths [rad/s²] of the acceleration range each joint can reach."""
+    det = m11 * m22 - m12 * m12
+    return ((abs(m22) * tm1 + abs(m12) * tm2) / det, (abs(m12) * tm1 + abs(m11) * tm2) / det)
+
+
+@njit(cache=True)
+def backup_accel(P, q1, q2, v1, v2):
+    """Joint accelerations [rad/s²] of the braking policy ``β`` at state ``(q, v)``.
+
+    The braking box ``B_i`` is ``[−c v_i/δt, 0]`` (sign-mirrored; ``{0}`` for a joint at
+    rest). The result maximizes ``Σ a_i / a*_i`` (each joint's fraction of its target
+    deceleration ``a*_i = −c v_i/δt``) over the realizable accelerations within ``B``; when
+    there are none (the coupling or the Coriolis torque forbid braking both), it is the
+    realizable one nearest ``B``, weighted ×1000 against pushing a joint toward a limit
+    (:func:`pick_accel`, :func:`limit_weights`).
+    """
+    dt = P[P_DT]
+    c = P[P_CBRAKE]
+    m11, m12, m22 = mass_matrix(P, q2)
+    h1, h2 = bias(P, q1, q2, v1, v2)
+    tm1 = P[P_TMAX1]
+    tm2 = P[P_TMAX1 + 1]
+    blo = np.zeros(2)
+    bhi = np.zeros(2)
+    tgt = np.empty(2)
+    tgt[0] = -c * v1 / dt
+    tgt[1] = -c * v2 / dt
+    for i in range(2):
+        if tgt[i] < 0.0:
+            blo[i] = tgt[i]
+        else:
+            bhi[i] = tgt[i]
+    s1, s2 = accel_scales(m11, m12, m22, tm1, tm2)
+    wlo, whi = limit_weights(P, q1, q2, v1, v2, s1, s2)
+    return pick_accel(m11, m12, m22, h1, h2, tm1, tm2, blo, bhi, wlo, whi, tgt)
+
+
+@njit(cache=True)
+def backup_torque(P, q1, q2, v1, v2):
+    """Torque [N·m] of the braking policy ``β`` (within the limits by construction, clipped
+    against rounding)."""
+    a1, a2 = backup_accel(P, q1, q2, v1, v2)
+    m11, m12, m22 = mass_matrix(P, q2)
+    h1, h2 = bias(P, q1, q2, v1, v2)
+    t1 = min(max(m11 * a1 + m12 * a2 + h1, -P[P_TMAX1]), P[P_TMAX1])
+    t2 = min(max(m12 * a1 + m22 * a2 + h2, -P[P_TMAX1 + 1]), P[P_TMAX1 + 1])
+    return t1, t2
+
+
+@njit(cache=True, inline="always")
+def _inside(P, z):
+    """Positions of an integrated step (its sub-step grid) inside the limits less the grid
+    margin, and the end speeds within ``v_max``."""
+    mg = P[P_MGRID]
+    n1, n2, w1, w2, lo1, hi1, lo2, hi2 = z
+    return (lo1 >= P[P_QMIN1] + mg and hi1 <= P[P_QMAX1] - mg
+            and lo2 >= P[P_QMIN1 + 2] + mg and hi2 <= P[P_QMAX1 + 2] - mg
+            and abs(w1) <= P[P_VMAX1] and abs(w2) <= P[P_VMAX1 + 1])
+
+
+@njit(cache=True)
+def step_inside(P, q1, q2, v1, v2, t1, t2):
+    """Integrate one held-torque step; returns ``(inside, n1, n2, w1, w2)``."""
+    z = zoh_step(P, q1, q2, v1, v2, t1, t2, P[P_DT], int(P[P_NSUB]))
+    return _inside(P, z), z[0], z[1], z[2], z[3]
+
+
+@njit(cache=True)
+def rollout(P, q1, q2, v1, v2, lag, p1, p2):
+    """Is the state safe under the braking plan? Returns ``(safe, steps)``.
+
+    ``lag = 0``: from ``x`` the guard applies ``β(x_j)`` over step j (Gauss–Seidel, or a
+    Jacobi master whose delay the guard compensates). ``lag = 1``: the master applies every
+    torque one step late: first the pending torque ``p``, then ``β(x_{j-1})`` over step j.
+    Safe means: every step stays inside (:func:`step_inside`), and the plan reaches rest
+    (``|q̇| ≤ v_rest`` at two consecutive points) within ``P_HSTEPS`` steps, with the
+    holding torque inside the limits.
+    """
+    dt = P[P_DT]
+    nsub = int(P[P_NSUB])
+    vrest = P[P_VREST]
+    hmax = int(P[P_HSTEPS])
+    rest_prev = abs(v1) <= vrest and abs(v2) <= vrest and lag == 0
+    for j in range(hmax):
+        rest = abs(v1) <= vrest and abs(v2) <= vrest
+        if rest and rest_prev:
+            h1, h2 = bias(P, q1, q2, 0.0, 0.0)
+            ok = abs(h1) < P[P_TMAX1] and abs(h2) < P[P_TMAX1 + 1]
+            return ok, j
+        rest_prev = rest
+        if lag == 0:
+            t1, t2 = backup_torque(P, q1, q2, v1, v2)
+        else:
+            t1, t2 = p1, p2
+            p1, p2 = backup_torque(P, q1, q2, v1, v2)
+        z = zoh_step(P, q1, q2, v1, v2, t1, t2, dt, nsub)
+        if not _inside(P, z):
+            return False, j + 1
+        q1, q2, v1, v2 = z[0], z[1], z[2], z[3]
+    return False, hmax
