@@ -42,5 +42,6 @@ def run(scenario: Scenario, method: str, via: str = "python", options: dict | No
         ctrl.warmup()
     plant = Plant(scenario.arm, scenario.limits, scenario.q0, scenario.dq0)
     trace = simulate(ctrl, plant, scenario.reference, scenario.dt, scenario.t_end,
-                     noise_std=scenario.noise_std, seed=scenario.seed)
+                     noise_std=scenario.noise_std, seed=scenario.seed,
+                     delay_steps=1 if scenario.master == "jacobi" else 0)
     return RunResult(scenario, method, via, trace, trace.metrics())

@@ -16,7 +16,9 @@ __all__ = ["Scenario", "ScenarioError", "load_scenarios", "get_scenario", "write
 
 DEFAULT_FILE = Path(__file__).with_name("scenarios.toml")
 _TOP = {"description", "reference", "limits", "arm", "model_mass_factor", "dt", "t_end",
-        "noise_std", "seed", "q0", "dq0"}
+        "noise_std", "seed", "q0", "dq0", "master"}
+#: How the master orders the FMUs: the torque reaches the plant at once, or one step late.
+MASTERS = ("gauss-seidel", "jacobi")
 _ARM = {"m1", "m2", "l1", "l2", "lc1", "lc2", "I1", "I2", "g"}
 _LIM = {"tau_max", "q_min", "q_max", "v_max"}
 
@@ -42,6 +44,8 @@ class Scenario:
     noise_std : float      measurement noise std [rad, rad/s]
     seed : int
     q0, dq0 : tuple        initial state [rad], [rad/s]
+    master : str           "gauss-seidel" (torque applied at once) or "jacobi" (one step
+                           late); the guard runs with its defaults, which cover both
     """
 
     name: str
@@ -56,6 +60,7 @@ class Scenario:
     seed: int = 0
     q0: tuple = ()
     dq0: tuple = ()
+    master: str = "gauss-seidel"
 
     @property
     def reference(self):
@@ -147,11 +152,14 @@ def _build(name, entry, defaults) -> list[Scenario]:
     r0 = refobj(0.0)
     q0 = _pair(entry["q0"], f"{where}.q0") if "q0" in entry else tuple(map(float, r0[0]))
     dq0 = _pair(entry["dq0"], f"{where}.dq0") if "dq0" in entry else tuple(map(float, r0[1]))
+    master = entry.get("master", defaults.get("master", "gauss-seidel"))
+    if master not in MASTERS:
+        raise ScenarioError(f"{where}.master: expected one of {list(MASTERS)}, got {master!r}")
     desc = entry.get("description", "")
     if not isinstance(desc, str):
         raise ScenarioError(f"{where}.description: expected a string")
-    return [Scenario(name, desc, arm, model, limits, dict(ref), dt, t_end, noise, seed, q0, dq0)
-            for dt in dts]
+    return [Scenario(name, desc, arm, model, limits, dict(ref), dt, t_end, noise, seed, q0, dq0,
+                     master) for dt in dts]
 
 
 def load_scenarios(path=None) -> dict[str, list[Scenario]]:

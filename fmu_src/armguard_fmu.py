@@ -22,7 +22,9 @@ class ArmGuard(ArmguardSlave):
                 ("eps", 1e-3, "rad/s", "smallest box width of the branch-and-bound"),
                 ("margin", 1e-7, "rad", "hard position margin for the prediction error")):
             self.declare("real", name, start, unit, desc)
-        self.declare("int", "delay_steps", 0, None, "steps of actuation delay the master adds (1 for Jacobi)")
+        self.declare("int", "delay_steps", -1, None,
+                     "steps of actuation delay the master adds: 0 Gauss-Seidel (guard before plant), "
+                     "1 Jacobi; -1 (default) unknown: every torque is certified for both")
         self.declare("bool", "use_nominal_input", False, None,
                      "1: use inputs tau1_nom, tau2_nom as the nominal torque instead of the built-in law")
         for name, unit, desc in (("q1", "rad", "measured angle of joint 1"), ("q2", "rad", "measured angle of joint 2"),
@@ -48,8 +50,8 @@ class ArmGuard(ArmguardSlave):
             v = getattr(self, n)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and (v > 0 or (n == "margin" and v >= 0))):
                 raise ValueError(f"parameter {n} = {v!r} must be a finite number > 0")
-        if int(self.delay_steps) < 0 or int(self.delay_steps) > 100:
-            raise ValueError(f"parameter delay_steps = {self.delay_steps!r} must be in 0..100")
+        if int(self.delay_steps) < -1 or int(self.delay_steps) > 100:
+            raise ValueError(f"parameter delay_steps = {self.delay_steps!r} must be in -1..100")
         gp = GuardParams(kp=self.kp, kv=self.kv, eps=self.eps, margin=self.margin,
                          delay_steps=int(self.delay_steps))
         return IntervalGuard(arm, lim, dt, gp)
@@ -100,14 +102,15 @@ class ArmGuard(ArmguardSlave):
         if self._guard is not None:
             self._guard.reset()
 
-    # FMU state = variables + the torques a delaying master has not applied yet.
+    # FMU state = variables + what the guard remembers between steps (torques a delaying
+    # master has not applied yet, its last outputs, the master ordering identified so far).
     def _get_fmu_state(self):
         st = super()._get_fmu_state()
-        st["_pending"] = [list(p) for p in self._guard._pending] if self._guard else []
+        st["_memory"] = self._guard.memory() if self._guard else None
         return st
 
     def _set_fmu_state(self, state):
-        pending = state.pop("_pending", [])
+        mem = state.pop("_memory", None)
         super()._set_fmu_state(state)
-        if self._guard is not None:
-            self._guard._pending = [tuple(p) for p in pending]
+        if self._guard is not None and mem is not None:
+            self._guard.restore(mem)

@@ -1,4 +1,4 @@
-"""A Gauss–Seidel co-simulation master on fmpy's FMU2Slave: reference → guard → plant.
+"""A co-simulation master on fmpy's FMU2Slave: reference → guard → plant, Gauss–Seidel or Jacobi.
 
 At each communication point t the guard reads the plant state and the reference at t and
 sets the torque that the plant then holds over [t, t + δt] — no delay, the same timing as
@@ -123,10 +123,16 @@ def scenario_parameters(scenario) -> dict:
 
 
 def run_fmus(scenario, options: dict | None = None, fmu_dir: Path | None = None,
-             timing: dict | None = None) -> Trace:
+             timing: dict | None = None, order: str | None = None) -> Trace:
     """Simulate ``scenario`` through the three FMUs; returns the same :class:`Trace` as the
     Python runner. ``options`` are extra guard parameters (e.g. ``kp``); ``timing`` (a dict)
-    receives instantiation and loop wall times [s]."""
+    receives instantiation and loop wall times [s]. ``order`` is ``"gauss-seidel"`` (the
+    guard's torque reaches the arm in the same step) or ``"jacobi"`` (every FMU steps on the
+    values of the previous communication point: the torque arrives one step late); the
+    default is the scenario's ``master``."""
+    order = order or getattr(scenario, "master", "gauss-seidel")
+    if order not in ("gauss-seidel", "jacobi"):
+        raise ValueError(f"order must be 'gauss-seidel' or 'jacobi', got {order!r}")
     fmu_dir = Path(fmu_dir or DEFAULT_DIR)
     for n in ("ArmGuard", "TwoLinkArm", "Reference"):
         if not (fmu_dir / f"{n}.fmu").exists():
@@ -163,6 +169,7 @@ def run_fmus(scenario, options: dict | None = None, fmu_dir: Path | None = None,
         vr_gint = [grd.vr["mode"], grd.vr["boxes"]]
         vr_tau = arm.reals(("tau1", "tau2"))
         R, A, G = ref.fmu, arm.fmu, grd.fmu
+        held = list(G.getReal(vr_gout))  # what a Jacobi master hands the arm first
         for k in range(n + 1):
             t = rows_t[k]
             r = R.getReal(vr_ref)
@@ -181,7 +188,11 @@ def run_fmus(scenario, options: dict | None = None, fmu_dir: Path | None = None,
             tau = G.getReal(vr_gout)
             TAU[k] = tau
             MODE[k], BOX[k] = G.getInteger(vr_gint)
-            A.setReal(vr_tau, tau)
+            if order == "jacobi":
+                A.setReal(vr_tau, held)
+                held = list(tau)
+            else:
+                A.setReal(vr_tau, tau)
             A.doStep(currentCommunicationPoint=t, communicationStepSize=dt)
             R.doStep(currentCommunicationPoint=t, communicationStepSize=dt)
         if timing is not None:

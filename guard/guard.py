@@ -270,6 +270,34 @@ class IntervalGuard:
             self._pending = self._pending[1:] + [(t1, t2)]
         return Command(np.array((t1, t2)), _MODES[mode], boxes, np.array((raw1, raw2)))
 
+    def memory(self) -> dict:
+        """What the guard remembers between steps (for FMU state save/restore), as plain data."""
+        return {"pending": [list(p) for p in self._pending], "last": list(self._last),
+                "last2": list(self._last2),
+                "x_prev": None if self._x_prev is None else list(self._x_prev),
+                "timing": int(self.timing)}
+
+    def restore(self, mem: dict) -> None:
+        """Inverse of :meth:`memory`; ``ValueError`` names what is malformed."""
+        def floats(v, n, what):
+            if not (isinstance(v, (list, tuple)) and len(v) == n
+                    and all(isinstance(x, (int, float)) and math.isfinite(x) for x in v)):
+                raise ValueError(f"guard memory: {what} must be {n} finite numbers, got {v!r}")
+            return tuple(float(x) for x in v)
+        pending = mem.get("pending", [])
+        if not isinstance(pending, list) or len(pending) != len(self._pending):
+            raise ValueError(f"guard memory: pending must hold {len(self._pending)} torques")
+        timing = mem.get("timing", self.timing)
+        allowed = (0, 1, 2) if self.params.delay_steps < 0 else (0,)
+        if timing not in allowed:
+            raise ValueError(f"guard memory: timing must be one of {allowed}, got {timing!r}")
+        self._pending = [floats(p, 2, "pending torque") for p in pending]
+        self._last = floats(mem.get("last", (0.0, 0.0)), 2, "last")
+        self._last2 = floats(mem.get("last2", (0.0, 0.0)), 2, "last2")
+        xp = mem.get("x_prev")
+        self._x_prev = None if xp is None else floats(xp, 4, "x_prev")
+        self.timing = int(timing)
+
     def _remember(self, q1, q2, v1, v2, t1, t2) -> None:
         self._last2 = self._last
         self._last = (t1, t2)

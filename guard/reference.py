@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = ["PaperReference", "SineReference", "RampReference", "MultiSineReference",
-           "make_reference", "PROFILES"]
+           "StepReference", "make_reference", "PROFILES"]
 
 
 @dataclass(frozen=True)
@@ -88,8 +88,25 @@ class MultiSineReference:
         return ((amp * s).sum(1), (amp * w * c).sum(1), (-amp * w * w * s).sum(1))
 
 
+@dataclass(frozen=True)
+class StepReference:
+    """Piecewise-constant positions: joint i holds ``levels_i[k]`` over ``[k T, (k+1) T)``
+    (the last level after that). Zero speed and acceleration: the nominal law sees a jump,
+    often to a target beyond a limit."""
+
+    levels1: tuple = (1.0, 3.0, -3.0, 0.0)
+    levels2: tuple = (-1.0, 3.0, 0.5, -3.0)
+    period: float = 0.75
+
+    def __call__(self, t: float):
+        k = int(max(t, 0.0) // self.period)
+        q = np.array([self.levels1[min(k, len(self.levels1) - 1)],
+                      self.levels2[min(k, len(self.levels2) - 1)]], float)
+        return q, np.zeros(2), np.zeros(2)
+
+
 PROFILES = {"paper": PaperReference, "sine": SineReference, "ramp": RampReference,
-            "multisine": MultiSineReference}
+            "multisine": MultiSineReference, "steps": StepReference}
 
 
 def make_reference(profile: str = "paper", **numbers):

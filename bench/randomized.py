@@ -1,0 +1,184 @@
+"""Randomized scenarios as points of the unit cube, and TOML files of them.
+
+A scenario is a function of a vector ``x ∈ [0, 1]^D`` (:data:`DIMS` names each axis): the
+randomized sweep draws ``x`` uniformly, the attack (:mod:`bench.attack`) moves it with an
+optimizer. Every scenario drawn is *feasible*: the arm starts at rest inside its limits (or
+on a reference that starts inside them below ``v_max``) and its torque limits hold it
+against gravity everywhere with 50 % to spare, so a stop inside the limits always exists
+and any violation is the guard's fault.
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from guard.params import ArmParams, Limits
+from guard.reference import make_reference
+
+__all__ = ["DIMS", "DTS", "entry_from_unit", "random_entries", "write_entries", "toml_value"]
+
+#: The axes of the unit cube, in order.
+DIMS = ("m1", "m2", "l1", "l2", "lc1_frac", "lc2_frac", "I1_coef", "I2_coef", "gravity",
+        "q1_min", "q1_max", "q2_min", "q2_max", "v1_max", "v2_max", "acc1", "acc2", "dt",
+        "profile", "shape1", "shape2", "shape3", "shape4", "shape5", "shape6", "q0_1", "q0_2",
+        "start", "master")
+#: Control periods the sweep and the attack cover [s].
+DTS = (0.001, 0.002, 0.005, 0.01, 0.02)
+PROFILE_NAMES = ("sine", "multisine", "ramp", "paper", "steps")
+
+
+def _lerp(u, lo, hi):
+    return lo + (hi - lo) * float(u)
+
+
+def _loglerp(u, lo, hi):
+    return math.exp(_lerp(u, math.log(lo), math.log(hi)))
+
+
+def _r(v, n=6):
+    return float(f"{v:.{n}g}")
+
+
+def entry_from_unit(x, t_end: float = 3.0, masters=("gauss-seidel",), dts=DTS) -> dict:
+    """The scenario table (as written to TOML) of a point ``x`` of the unit cube.
+
+    Ranges: masses 0.3–6 kg, lengths 0.1–0.6 m, centres of mass at 30–70 % of each link,
+    inertias m l² × 0.02–0.12 about them, gravity 0 or 9.81 m/s², limits q_min ∈ [−2.8,
+    −0.3], q_max ∈ [0.3, 2.8] rad, v_max 1–5 rad/s, torque limits from joint accelerations
+    of 1–80 rad/s² (log-uniform) plus 1.5× the largest gravity torque; references: sine,
+    multisine, ramp into a limit, the paper's ramp-in/ramp-out, or steps to targets up to
+    0.6 rad beyond the limits; δt from ``dts``; master from ``masters``. The arm starts on
+    the reference when that start is inside the limits, below ``v_max`` and
+    :func:`stoppable`, else at rest inside the limits.
+    """
+    x = np.clip(np.asarray(x, float), 0.0, 1.0 - 1e-12)
+    d = dict(zip(DIMS, x))
+    m1, m2 = _lerp(d["m1"], 0.3, 6.0), _lerp(d["m2"], 0.3, 4.0)
+    l1, l2 = _lerp(d["l1"], 0.1, 0.6), _lerp(d["l2"], 0.1, 0.6)
+    lc1, lc2 = l1 * _lerp(d["lc1_frac"], 0.3, 0.7), l2 * _lerp(d["lc2_frac"], 0.3, 0.7)
+    I1, I2 = m1 * l1 ** 2 * _lerp(d["I1_coef"], 0.02, 0.12), m2 * l2 ** 2 * _lerp(d["I2_coef"], 0.02, 0.12)
+    g = 9.81 if d["gravity"] >= 0.5 else 0.0
+    arm = ArmParams(_r(m1), _r(m2), _r(l1), _r(l2), _r(lc1), _r(lc2), _r(I1), _r(I2), g)
+    mv = arm.model_vector()
+    qmin = (_r(_lerp(d["q1_min"], -2.8, -0.3)), _r(_lerp(d["q2_min"], -2.8, -0.3)))
+    qmax = (_r(_lerp(d["q1_max"], 0.3, 2.8)), _r(_lerp(d["q2_max"], 0.3, 2.8)))
+    vmax = (_r(_lerp(d["v1_max"], 1.0, 5.0)), _r(_lerp(d["v2_max"], 1.0, 5.0)))
+    acc = (_loglerp(d["acc1"], 1.0, 80.0), _loglerp(d["acc2"], 1.0, 80.0))
+    m11_max = mv[0] + 2 * abs(mv[1])
+    grav = (abs(mv[3]) + abs(mv[4]), abs(mv[4]))
+    tau = (_r(acc[0] * m11_max + 1.5 * grav[0], 4), _r(acc[1] * mv[2] + 1.5 * grav[1], 4))
+    Limits(qmin, qmax, vmax, tau)  # validates the draw
+    dt = dts[min(int(d["dt"] * len(dts)), len(dts) - 1)]
+    master = masters[min(int(d["master"] * len(masters)), len(masters) - 1)]
+    prof = PROFILE_NAMES[min(int(d["profile"] * len(PROFILE_NAMES)), len(PROFILE_NAMES) - 1)]
+    s = [d[f"shape{i}"] for i in range(1, 7)]
+    c = [(qmin[i] + qmax[i]) / 2 for i in range(2)]
+    half = [(qmax[i] - qmin[i]) / 2 for i in range(2)]
+    if prof == "sine":
+        amp = [half[i] * _lerp(s[i], 0.6, 1.6) for i in range(2)]
+        fmax = [0.95 * vmax[i] / (2 * math.pi * amp[i]) for i in range(2)]
+        ref = {"profile": "sine", "offset": [_r(v) for v in c], "amplitude": [_r(v) for v in amp],
+               "freq": [_r(fmax[i] * _lerp(s[2 + i], 0.2, 1.0)) for i in range(2)],
+               "phase": [_r(_lerp(s[4], 0, 2 * math.pi)), _r(_lerp(s[5], 0, 2 * math.pi))]}
+    elif prof == "multisine":
+        amp = _lerp(s[0], 0.8, 1.5) * max(max(abs(v) for v in qmin), max(abs(v) for v in qmax))
+        # the profile draws frequencies from [0.1, f_max] Hz: keep f_max >= 0.15 Hz
+        amp = min(amp, 0.95 * min(vmax) / (2 * math.pi * 0.15))
+        ref = {"profile": "multisine", "seed": int(s[1] * 1e6), "amplitude": _r(amp),
+               "f_max": _r(0.95 * min(vmax) / (2 * math.pi * amp))}
+    elif prof == "ramp":
+        q0 = [_lerp(s[i], qmin[i] + 0.1 * half[i], qmax[i] - 0.1 * half[i]) for i in range(2)]
+        rate = [(1 if s[2 + i] >= 0.5 else -1) * vmax[i] * _lerp(abs(2 * s[2 + i] - 1), 0.2, 0.95)
+                for i in range(2)]
+        ref = {"profile": "ramp", "q0": [_r(v) for v in q0], "rate": [_r(v) for v in rate],
+               "t_hold": _r(_lerp(s[4], 0.5, t_end))}
+    elif prof == "paper":
+        t_sw = _lerp(s[4], 0.4, 0.7 * t_end)
+        q0 = [_lerp(s[i], qmin[i] + 0.1 * half[i], c[i]) for i in range(2)]
+        rate1 = [min(0.95 * vmax[i], _lerp(s[2 + i], 1.0, 1.6) * (qmax[i] - q0[i]) / t_sw)
+                 for i in range(2)]
+        qsw = [q0[i] + rate1[i] * t_sw for i in range(2)]
+        rate2 = [-vmax[i] * _lerp(s[5], 0.05, 0.5) for i in range(2)]
+        ref = {"profile": "paper", "q0": [_r(v) for v in q0], "rate1": [_r(v) for v in rate1],
+               "q_switch": [_r(v) for v in qsw], "rate2": [_r(v) for v in rate2],
+               "t_switch": _r(t_sw)}
+    else:
+        rng = np.random.default_rng(int(s[0] * 1e6))
+        lv = [[_r(float(rng.uniform(qmin[i] - 0.6, qmax[i] + 0.6))) for _ in range(4)]
+              for i in range(2)]
+        ref = {"profile": "steps", "levels1": lv[0], "levels2": lv[1],
+               "period": _r(_lerp(s[1], 0.2, 1.0))}
+    refobj = make_reference(**ref)
+    r0 = refobj(0.0)
+    on_ref = (d["start"] < 0.5 and all(qmin[i] + 0.01 < r0[0][i] < qmax[i] - 0.01 for i in range(2))
+              and all(abs(r0[1][i]) < 0.95 * vmax[i] for i in range(2))
+              and stoppable(arm, Limits(qmin, qmax, vmax, tau), dt, r0[0], r0[1]))
+    if on_ref:
+        q0, dq0 = [float(v) for v in r0[0]], [float(v) for v in r0[1]]
+    else:
+        q0 = [_lerp(d[f"q0_{i + 1}"], qmin[i] + 0.01, qmax[i] - 0.01) for i in range(2)]
+        dq0 = [0.0, 0.0]
+    return {"description": f"randomized: {prof}, g = {g:g}, {master}",
+            "arm": {k: getattr(arm, k) for k in ("m1", "m2", "l1", "l2", "lc1", "lc2", "I1", "I2", "g")},
+            "limits": {"q_min": list(qmin), "q_max": list(qmax), "v_max": list(vmax),
+                       "tau_max": list(tau)},
+            "reference": ref, "dt": dt, "t_end": t_end, "q0": [_r(v, 12) for v in q0],
+            "dq0": [_r(v, 12) for v in dq0], "master": master}
+
+
+def stoppable(arm, limits, dt, q, dq) -> bool:
+    """Does a stop inside the limits exist from ``(q, dq)``? Witnessed by braking: the
+    braking policy of :mod:`guard.backup` applied at once and one step late (zero torque
+    first, as a Jacobi master starts) both come to rest inside. A moving start that fails
+    is replaced by a start at rest: from there a stop exists trivially."""
+    from guard.backup import rollout
+    from guard.guard import param_vector
+    P = param_vector(arm, limits, dt)
+    q1, q2, v1, v2 = float(q[0]), float(q[1]), float(dq[0]), float(dq[1])
+    return bool(rollout(P, q1, q2, v1, v2, 0, 0.0, 0.0)[0]
+                and rollout(P, q1, q2, v1, v2, 1, 0.0, 0.0)[0])
+
+
+def random_entries(n: int, seed: int = 0, **kw) -> dict[str, dict]:
+    """``n`` seeded scenario tables, the control periods cycling through :data:`DTS`."""
+    if not isinstance(n, int) or n < 1:
+        raise ValueError(f"the number of scenarios must be an integer >= 1, got {n!r}")
+    rng = np.random.default_rng(seed)
+    out = {}
+    for i in range(n):
+        x = rng.random(len(DIMS))
+        x[DIMS.index("dt")] = (i % len(DTS) + 0.5) / len(DTS)
+        out[f"random-{seed}-{i}"] = entry_from_unit(x, **kw)
+    return out
+
+
+def toml_value(v) -> str:
+    """A TOML literal of a number, string, list or (inline) table."""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, np.integer)):
+        return str(int(v))
+    if isinstance(v, (float, np.floating)):
+        return repr(float(v))
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(toml_value(x) for x in v) + "]"
+    if isinstance(v, dict):
+        return "{ " + ", ".join(f"{k} = {toml_value(x)}" for k, x in v.items()) + " }"
+    raise TypeError(f"no TOML literal for {v!r}")
+
+
+def write_entries(path, entries: dict[str, dict], header: str = "") -> Path:
+    """Write scenario tables to a file :func:`bench.scenarios.load_scenarios` reads."""
+    lines = [f"# {line}" for line in header.splitlines()] if header else []
+    for name, e in entries.items():
+        lines.append(f"[scenario.{name}]")
+        lines += [f"{k} = {toml_value(v)}" for k, v in e.items()]
+        lines.append("")
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text("\n".join(lines))
+    return path
