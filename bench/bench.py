@@ -78,14 +78,28 @@ def make_tasks(scenarios=None, guards=None, scenarios_file=None, quick=False,
     return tasks
 
 
+_LIBS: dict = {}
+
+
+def _scenario(name, dt, path):
+    """One scenario, its file parsed once per worker process (a sweep file holds thousands)."""
+    from .scenarios import load_scenarios
+    key = (str(path), os.path.getmtime(path) if path else 0.0)
+    if key not in _LIBS:
+        _LIBS.clear()
+        _LIBS[key] = load_scenarios(path)
+    lib = _LIBS[key]
+    if name not in lib:
+        raise ValueError(f"unknown scenario {name!r}")
+    return lib[name][0].at(dt)
+
+
 def run_task(task: Task) -> dict:
     """Run one task; returns its record (and the downsampled trace when asked)."""
     import scipy.linalg  # noqa: F401 - see fmu_src/armguard_fmu.py
 
     from .runner import run
-    from .scenarios import get_scenario
-
-    sc = get_scenario(task.scenario, task.dt, task.scenarios_file)
+    sc = _scenario(task.scenario, task.dt, task.scenarios_file)
     t0 = time.perf_counter()
     res = run(sc, task.guard, options=dict(task.options))
     rec = res.record()

@@ -82,12 +82,26 @@ def cmd_bench(a) -> int:
     if a.random is not None:
         if sfile:
             raise CLIError("--random: generates its own scenario file; drop --scenarios-file")
-        sfile = str(write_random_scenarios(Path(a.out) / "random_scenarios.toml", a.random, a.seed))
+        masters = ("gauss-seidel", "jacobi") if a.master == "both" else (a.master,)
+        sfile = str(write_random_scenarios(Path(a.out) / "random_scenarios.toml", a.random, a.seed,
+                                           masters))
         print(f"wrote {a.random} randomized scenarios to {sfile}")
     recs = run_bench(scenarios=a.scenarios, guards=a.guards, jobs=a.jobs, out=Path(a.out),
                      executor=a.executor, scheduler=a.scheduler, scenarios_file=sfile,
                      quick=a.quick)
     print(f"wrote {len(recs)} records to {a.out}/results.json and results.csv")
+    return 0
+
+
+def cmd_attack(a) -> int:
+    from .attack import attack
+    masters = ("gauss-seidel", "jacobi") if a.master == "both" else (a.master,)
+    res = attack(n_random=a.random, rounds=a.rounds, population=a.population, elite=a.elite,
+                 seed=a.seed, t_end=a.t_end, masters=masters, jobs=a.jobs)
+    path = res.write(Path(a.out), a.keep)
+    print(res.summary())
+    print(f"wrote the {min(a.keep, len(res.trials))} worst scenarios to {path} "
+          f"(replay: armguard simulate --scenarios-file {path} --scenario attack-{a.seed}-0)")
     return 0
 
 
@@ -135,7 +149,32 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--random", type=_positive_int("--random"), default=None, metavar="N",
                    help="run N seeded randomized scenarios (written as data) instead of the library")
     s.add_argument("--seed", type=int, default=0, help="seed of --random")
+    s.add_argument("--master", choices=["gauss-seidel", "jacobi", "both"], default="gauss-seidel",
+                   help="master ordering of the --random scenarios (both: drawn per scenario); "
+                        "the guard runs with its default parameters either way")
     s.set_defaults(func=cmd_bench)
+    s = sub.add_parser("attack", help="search for scenarios that bring the guard closest to a "
+                                      "limit (random + cross-entropy); writes the worst as a "
+                                      "replayable scenario file")
+    s.add_argument("--random", type=_positive_int("--random"), default=64, metavar="N",
+                   help="scenarios of the uniform round (default 64)")
+    s.add_argument("--rounds", type=int, default=4, help="cross-entropy rounds (default 4)")
+    s.add_argument("--population", type=_positive_int("--population"), default=32,
+                   help="scenarios per cross-entropy round (default 32)")
+    s.add_argument("--elite", type=float, default=0.2,
+                   help="fraction of the trials each round's Gaussian is fitted to (default 0.2)")
+    s.add_argument("--seed", type=int, default=0, help="seed of the search (default 0)")
+    s.add_argument("--t-end", type=_positive_float("--t-end"), default=2.0,
+                   help="horizon of each scenario [s] (default 2)")
+    s.add_argument("--master", choices=["gauss-seidel", "jacobi", "both"], default="both",
+                   help="master orderings searched over (default both)")
+    s.add_argument("--jobs", type=_positive_int("--jobs"), default=os.cpu_count() or 1,
+                   help="worker processes (default: the core count)")
+    s.add_argument("--keep", type=_positive_int("--keep"), default=10,
+                   help="how many of the worst scenarios to write (default 10)")
+    s.add_argument("--out", default="reports/attack_scenarios.toml",
+                   help="scenario file to write (default reports/attack_scenarios.toml)")
+    s.set_defaults(func=cmd_attack)
     s = sub.add_parser("report", help="HTML + Markdown report from reports/results.json")
     s.add_argument("--out", default="reports")
     s.set_defaults(func=cmd_report)

@@ -6,13 +6,12 @@ import tomllib
 from dataclasses import dataclass, replace
 from pathlib import Path
 
-import numpy as np
 
 from guard.params import ArmParams, Limits
 from guard.reference import make_reference
 
 __all__ = ["Scenario", "ScenarioError", "load_scenarios", "get_scenario", "write_random_scenarios",
-           "DEFAULT_FILE"]
+           "scenario_from_entry", "DEFAULT_FILE", "MASTERS"]
 
 DEFAULT_FILE = Path(__file__).with_name("scenarios.toml")
 _TOP = {"description", "reference", "limits", "arm", "model_mass_factor", "dt", "t_end",
@@ -162,6 +161,11 @@ def _build(name, entry, defaults) -> list[Scenario]:
                      master) for dt in dts]
 
 
+def scenario_from_entry(name: str, entry: dict, defaults: dict | None = None) -> Scenario:
+    """The scenario of one table (as in a scenario file), at its first control period."""
+    return _build(name, entry, defaults or {})[0]
+
+
 def load_scenarios(path=None) -> dict[str, list[Scenario]]:
     """Load a scenario file: name → one :class:`Scenario` per control period."""
     path = Path(path) if path else DEFAULT_FILE
@@ -188,39 +192,13 @@ def get_scenario(name: str, dt: float | None = None, path=None) -> Scenario:
     return sc if dt is None else sc.at(dt)
 
 
-def write_random_scenarios(path, n: int, seed: int = 0, v_max: float = 3.0) -> Path:
-    """Write ``n`` randomized scenarios (as data) to the TOML file ``path``.
-
-    Each: a seeded multisine reference that leaves the workspace, with peak speed below
-    0.95 v_max, torque limits scaled by U(0.6, 1.4) from paper-high, horizon 3 s at 1 ms.
-    The file loads with :func:`load_scenarios` like the library itself.
-    """
-    if not isinstance(n, int) or n < 1:
+def write_random_scenarios(path, n: int, seed: int = 0, masters=("gauss-seidel",)) -> Path:
+    """Write ``n`` seeded randomized scenarios (as data, :mod:`bench.randomized`) to the TOML
+    file ``path``; ``masters`` are the master orderings drawn from. The file loads with
+    :func:`load_scenarios` like the library itself."""
+    from .randomized import random_entries, write_entries
+    if not isinstance(n, int) or isinstance(n, bool) or n < 1:
         raise ScenarioError(f"--random: the number of scenarios must be an integer >= 1, got {n!r}")
-    rng = np.random.default_rng(seed)
-    base = tomllib.loads(DEFAULT_FILE.read_text())["defaults"]
-    lines = ["# randomized scenarios written by armguard (bench --random)", "[defaults]"]
-    lines.append("arm = { " + ", ".join(f"{k} = {v!r}" for k, v in base["arm"].items()) + " }")
-    lim = base["limits"]
-    lines.append("limits = { " + ", ".join(f"{k} = {list(v)!r}" for k, v in lim.items()) + " }")
-    lines += ["dt = 0.001", "t_end = 3.0", ""]
-    q_in = np.minimum(np.abs(lim["q_min"]), np.abs(lim["q_max"])) - 0.05
-    for i in range(n):
-        amp = float(rng.uniform(2.0, 2.8))
-        f_max = 0.95 * v_max / (2 * math.pi * amp)
-        scale = rng.uniform(0.6, 1.4, 2)
-        tau = [round(float(lim["tau_max"][j] * scale[j]), 4) for j in range(2)]
-        # The arm starts on the reference, so the reference must start inside the limits
-        # (a start beyond them is a collision already, bad input for every guard).
-        rseed = seed * 100000 + i * 100
-        while np.any(np.abs(make_reference("multisine", seed=rseed, amplitude=amp, f_max=f_max)(0.0)[0]) > q_in):
-            rseed += 1
-        lines += [f"[scenario.random-{seed}-{i}]",
-                  f'description = "randomized: multisine seed {rseed}, amplitude {amp:.3f} rad"',
-                  f'reference = {{ profile = "multisine", seed = {rseed}, '
-                  f"amplitude = {amp!r}, f_max = {f_max!r} }}",
-                  f"limits = {{ tau_max = {tau!r} }}", ""]
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text("\n".join(lines))
-    return path
+    header = (f"randomized scenarios written by armguard (bench --random {n} --seed {seed}, "
+              f"masters {', '.join(masters)})")
+    return write_entries(path, random_entries(n, seed, masters=tuple(masters)), header)

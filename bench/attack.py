@@ -1,0 +1,156 @@
+"""``armguard attack``: search for the scenarios that bring the guard closest to a limit.
+
+The search space is the unit cube of :mod:`bench.randomized` (arm, limits, torque limits,
+gravity, reference shape and timing, initial state, δt up to 20 ms, master ordering).
+First a seeded uniform round, then the cross-entropy method: fit a Gaussian (per axis) to
+the elite fraction of everything tried so far, sample a new population from it, repeat.
+The score of a scenario is the guard's smallest clearance to a limit over the run [rad]
+(negative: a violation). The worst scenarios are written as a scenario file that
+``armguard simulate --scenarios-file`` and ``armguard bench --scenarios-file`` replay.
+"""
+from __future__ import annotations
+
+import math
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .randomized import DIMS, DTS, entry_from_unit, write_entries
+
+__all__ = ["AttackResult", "Trial", "attack", "evaluate"]
+
+
+@dataclass(frozen=True)
+class Trial:
+    """One scenario tried: its point of the unit cube, its table, and what the guard did."""
+
+    x: tuple
+    entry: dict
+    clearance_rad: float
+    fallbacks: int
+
+    @property
+    def score(self) -> float:
+        """Lower is worse for the guard: clearance, less 1 µrad per fallback step."""
+        return self.clearance_rad - 1e-6 * self.fallbacks
+
+
+@dataclass(frozen=True)
+class AttackResult:
+    """What the attack tried and found.
+
+    Attributes
+    ----------
+    trials : list of Trial     every scenario tried, in order
+    seed : int
+    rounds : int               cross-entropy rounds after the uniform one
+    wall_s : float             wall time [s]
+    best_per_round : list      smallest clearance after each round [rad]
+    """
+
+    trials: list
+    seed: int
+    rounds: int
+    wall_s: float
+    best_per_round: list = field(default_factory=list)
+
+    @property
+    def worst(self) -> list:
+        return sorted(self.trials, key=lambda t: t.score)
+
+    @property
+    def min_clearance_rad(self) -> float:
+        return min(t.clearance_rad for t in self.trials)
+
+    def summary(self) -> str:
+        w = self.worst[0]
+        viol = sum(t.clearance_rad < 0 for t in self.trials)
+        fb = sum(t.fallbacks for t in self.trials)
+        return (f"attack (seed {self.seed}): {len(self.trials)} scenarios in {self.wall_s:.0f} s "
+                f"(1 uniform + {self.rounds} cross-entropy rounds); violations: {viol}; "
+                f"fallback steps: {fb}; smallest clearance {w.clearance_rad:.3e} rad "
+                f"({w.entry['description']}, δt = {w.entry['dt'] * 1e3:g} ms)")
+
+    def write(self, path, k: int = 10) -> Path:
+        """The ``k`` worst scenarios as a replayable scenario file."""
+        entries = {}
+        for i, t in enumerate(self.worst[:k]):
+            e = dict(t.entry)
+            e["description"] = f"{e['description']}; attack clearance {t.clearance_rad:.3e} rad"
+            entries[f"attack-{self.seed}-{i}"] = e
+        return write_entries(path, entries, f"worst scenarios found by armguard attack "
+                                            f"(seed {self.seed}, {len(self.trials)} tried)")
+
+
+def evaluate(args) -> Trial:
+    """Run the interval guard (default parameters) on the scenario of one point."""
+    import scipy.linalg  # noqa: F401 - loaded before numba (see fmu_src/armguard_fmu.py)
+
+    from .runner import run
+    from .scenarios import scenario_from_entry
+
+    x, t_end, masters, dts = args
+    entry = entry_from_unit(x, t_end=t_end, masters=masters, dts=dts)
+    sc = scenario_from_entry("attack", entry)
+    m = run(sc, "interval").metrics
+    clearance = m.min_clearance_rad if m.max_violation_rad == 0 else -m.max_violation_rad
+    return Trial(tuple(float(v) for v in x), entry, float(clearance), int(m.fallbacks))
+
+
+def attack(n_random: int = 64, rounds: int = 4, population: int = 32, elite: float = 0.2,
+           seed: int = 0, t_end: float = 2.0, masters=("gauss-seidel", "jacobi"), dts=DTS,
+           jobs: int = 1, progress: bool = True) -> AttackResult:
+    """Seeded random search then cross-entropy rounds; see the module docstring.
+
+    Parameters
+    ----------
+    n_random : int       scenarios of the uniform round
+    rounds : int         cross-entropy rounds
+    population : int     scenarios per round
+    elite : float        fraction of all trials the next Gaussian is fitted to
+    t_end : float        horizon of each scenario [s]
+    jobs : int           worker processes
+    """
+    for name, v in (("n_random", n_random), ("population", population)):
+        if not isinstance(v, int) or v < 1:
+            raise ValueError(f"{name} must be an integer >= 1, got {v!r}")
+    if not isinstance(rounds, int) or rounds < 0:
+        raise ValueError(f"rounds must be an integer >= 0, got {rounds!r}")
+    if not 0 < elite <= 1:
+        raise ValueError(f"elite must be in (0, 1], got {elite!r}")
+    rng = np.random.default_rng(seed)
+    t0 = time.perf_counter()
+    trials: list[Trial] = []
+    best = []
+    bar = None
+    if progress:
+        try:
+            from tqdm import tqdm
+            bar = tqdm(total=n_random + rounds * population, desc="attack", unit="scenario")
+        except ImportError:  # pragma: no cover
+            bar = None
+    ex = ProcessPoolExecutor(jobs) if jobs > 1 else None
+    try:
+        def run_batch(X):
+            args = [(x, t_end, tuple(masters), tuple(dts)) for x in X]
+            it = ex.map(evaluate, args) if ex else map(evaluate, args)
+            for t in it:
+                trials.append(t)
+                bar and bar.update()
+            best.append(min(t.clearance_rad for t in trials))
+
+        run_batch(rng.random((n_random, len(DIMS))))
+        for _ in range(rounds):
+            n_el = max(2, int(math.ceil(elite * len(trials))))
+            E = np.array([t.x for t in sorted(trials, key=lambda t: t.score)[:n_el]])
+            mu = E.mean(axis=0)
+            sd = np.maximum(E.std(axis=0), 0.02)
+            run_batch(np.clip(rng.normal(mu, sd, (population, len(DIMS))), 0.0, 1.0 - 1e-9))
+    finally:
+        if ex:
+            ex.shutdown()
+        bar and bar.close()
+    return AttackResult(trials, seed, rounds, time.perf_counter() - t0, best)
