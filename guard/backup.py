@@ -21,12 +21,13 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .certificate import (P_CBRAKE, P_DT, P_HSTEPS, P_MGRID, P_NSUB, P_QMAX1, P_QMIN1,
+from .certificate import (P_CBRAKE, P_DT, P_HSTEPS, P_MGRID, P_MGRID_PLAN, P_NSUB,
+                          P_NSUB_PLAN, P_QMAX1, P_QMIN1,
                           P_TMAX1, P_VMAX1, P_VREST)
 from .dynamics import bias, mass_matrix, zoh_step
 
 __all__ = ["pick_accel", "limit_weights", "backup_accel", "backup_torque", "rollout",
-           "step_inside"]
+           "step_inside", "emergency_torque", "plan_excursion", "fallback_torque"]
 
 
 @njit(cache=True, inline="always")
@@ -183,10 +184,9 @@ def backup_torque(P, q1, q2, v1, v2):
 
 
 @njit(cache=True, inline="always")
-def _inside(P, z):
+def _inside(P, z, mg):
     """Positions of an integrated step (its sub-step grid) inside the limits less the grid
-    margin, and the end speeds within ``v_max``."""
-    mg = P[P_MGRID]
+    margin ``mg``, and the end speeds within ``v_max``."""
     n1, n2, w1, w2, lo1, hi1, lo2, hi2 = z
     return (lo1 >= P[P_QMIN1] + mg and hi1 <= P[P_QMAX1] - mg
             and lo2 >= P[P_QMIN1 + 2] + mg and hi2 <= P[P_QMAX1 + 2] - mg
@@ -194,14 +194,15 @@ def _inside(P, z):
 
 
 @njit(cache=True)
-def step_inside(P, q1, q2, v1, v2, t1, t2):
-    """Integrate one held-torque step; returns ``(inside, n1, n2, w1, w2)``."""
+def step_inside(P, q1, q2, v1, v2, t1, t2, slack=0.0):
+    """Integrate one held-torque step; returns ``(inside, n1, n2, w1, w2)``; ``slack`` [rad]
+    is added to the margin."""
     z = zoh_step(P, q1, q2, v1, v2, t1, t2, P[P_DT], int(P[P_NSUB]))
-    return _inside(P, z), z[0], z[1], z[2], z[3]
+    return _inside(P, z, P[P_MGRID] + slack), z[0], z[1], z[2], z[3]
 
 
 @njit(cache=True)
-def rollout(P, q1, q2, v1, v2, lag, p1, p2):
+def rollout(P, q1, q2, v1, v2, lag, p1, p2, slack=0.0):
     """Is the state safe under the braking plan? Returns ``(safe, steps)``.
 
     ``lag = 0``: from ``x`` the guard applies ``β(x_j)`` over step j (Gauss–Seidel, or a
@@ -209,10 +210,11 @@ def rollout(P, q1, q2, v1, v2, lag, p1, p2):
     torque one step late: first the pending torque ``p``, then ``β(x_{j-1})`` over step j.
     Safe means: every step stays inside (:func:`step_inside`), and the plan reaches rest
     (``|q̇| ≤ v_rest`` at two consecutive points) within ``P_HSTEPS`` steps, with the
-    holding torque inside the limits.
+    holding torque inside the limits. ``slack`` [rad] is added to the margin.
     """
     dt = P[P_DT]
-    nsub = int(P[P_NSUB])
+    nsub = int(P[P_NSUB_PLAN])
+    mg = P[P_MGRID_PLAN] + slack
     vrest = P[P_VREST]
     hmax = int(P[P_HSTEPS])
     rest_prev = abs(v1) <= vrest and abs(v2) <= vrest and lag == 0
@@ -229,7 +231,74 @@ def rollout(P, q1, q2, v1, v2, lag, p1, p2):
             t1, t2 = p1, p2
             p1, p2 = backup_torque(P, q1, q2, v1, v2)
         z = zoh_step(P, q1, q2, v1, v2, t1, t2, dt, nsub)
-        if not _inside(P, z):
+        if not _inside(P, z, mg):
             return False, j + 1
         q1, q2, v1, v2 = z[0], z[1], z[2], z[3]
     return False, hmax
+
+
+@njit(cache=True)
+def emergency_torque(P, q1, q2, v1, v2, i):
+    """Torque [N·m] braking joint ``i`` as hard as the limits allow, the other joint free.
+
+    For a state with no safe plan (a joint too fast for its limit): the coupling makes the
+    other joint absorb whatever joint ``i``'s hardest braking requires, instead of being held
+    (which, when its torque limit is weak, throttles joint ``i``'s braking)."""
+    dt = P[P_DT]
+    c = P[P_CBRAKE]
+    m11, m12, m22 = mass_matrix(P, q2)
+    h1, h2 = bias(P, q1, q2, v1, v2)
+    tm1 = P[P_TMAX1]
+    tm2 = P[P_TMAX1 + 1]
+    blo = np.empty(2)
+    bhi = np.empty(2)
+    tgt = np.zeros(2)
+    blo[:] = -np.inf
+    bhi[:] = np.inf
+    v = v1 if i == 0 else v2
+    tgt[i] = -c * v / dt
+    blo[i] = min(tgt[i], 0.0)
+    bhi[i] = max(tgt[i], 0.0)
+    wlo = np.ones(2)
+    whi = np.ones(2)
+    a1, a2 = pick_accel(m11, m12, m22, h1, h2, tm1, tm2, blo, bhi, wlo, whi, tgt)
+    t1 = min(max(m11 * a1 + m12 * a2 + h1, -tm1), tm1)
+    t2 = min(max(m12 * a1 + m22 * a2 + h2, -tm2), tm2)
+    return t1, t2
+
+
+@njit(cache=True)
+def plan_excursion(P, q1, q2, v1, v2, t1, t2):
+    """Largest excursion beyond a limit [rad] (≤ 0: the smallest clearance, negated) of the
+    plan "hold ``t`` for one step, then the braking policy", on the guard's model."""
+    dt = P[P_DT]
+    nsub = int(P[P_NSUB])
+    vrest = P[P_VREST]
+    worst = -np.inf
+    for j in range(int(P[P_HSTEPS])):
+        if j > 0:
+            t1, t2 = backup_torque(P, q1, q2, v1, v2)
+        z = zoh_step(P, q1, q2, v1, v2, t1, t2, dt, nsub)
+        worst = max(worst, z[5] - P[P_QMAX1], z[7] - P[P_QMAX1 + 2],
+                    P[P_QMIN1] - z[4], P[P_QMIN1 + 2] - z[6])
+        q1, q2, v1, v2 = z[0], z[1], z[2], z[3]
+        if abs(v1) <= vrest and abs(v2) <= vrest:
+            break
+    return worst
+
+
+@njit(cache=True)
+def fallback_torque(P, q1, q2, v1, v2):
+    """Mode 2: of the braking policy and the two emergency brakings (each followed by the
+    braking policy), the torque whose plan goes least far beyond a limit."""
+    bt1, bt2 = backup_torque(P, q1, q2, v1, v2)
+    best = plan_excursion(P, q1, q2, v1, v2, bt1, bt2)
+    if best <= 0.0:
+        return bt1, bt2
+    for i in range(2):
+        t1, t2 = emergency_torque(P, q1, q2, v1, v2, i)
+        ex = plan_excursion(P, q1, q2, v1, v2, t1, t2)
+        if ex < best:
+            best = ex
+            bt1, bt2 = t1, t2
+    return bt1, bt2

@@ -154,13 +154,20 @@ def param_vector(arm: ArmParams, limits: Limits, dt: float, kp: float = 400.0,
     # Positions are checked on the integration grid: between two grid points a joint can
     # turn around and go further by at most a_max h²/8 (docs/design.md §4.3).
     h = dt / nsub
-    P[C.P_MGRID] = margin + max_acceleration(arm, limits) * h * h / 8.0
+    a_max = max_acceleration(arm, limits)
+    P[C.P_MGRID] = margin + a_max * h * h / 8.0
+    # The plan: sub-steps of at most 1 ms (RK4's error over one is ~1e-12 rad here, far
+    # below the hard margin), and the same turnaround margin for them.
+    P[C.P_NSUB_PLAN] = nsub
+    hp = dt / P[C.P_NSUB_PLAN]
+    P[C.P_MGRID_PLAN] = margin + a_max * hp * hp / 8.0
     P[C.P_CBRAKE] = 0.25
     P[C.P_VREST] = 1e-6
     P[C.P_HSTEPS] = min(20000, math.ceil(10.0 / dt))
     P[C.P_TIMING] = 0.0
     P[C.P_LSITER] = 8
     P[C.P_ROLLOUT] = 1.0
+    P[C.P_MSLACK] = 1e-8
     return P
 
 

@@ -29,9 +29,9 @@ import math
 import numpy as np
 from numba import njit
 
-from .backup import accel_scales, backup_torque, limit_weights, pick_accel, rollout, step_inside
+from .backup import accel_scales, backup_torque, fallback_torque, limit_weights, pick_accel, rollout, step_inside
 from .certificate import (P_BUDGET, P_DT, P_EPS, P_KP, P_KV, P_MHARD, P_MSTOP, P_NSUB,
-                          P_LSITER, P_OBJ, P_QMAX1, P_QMIN1, P_REFINE, P_ROLLOUT,
+                          P_LSITER, P_MGRID_PLAN, P_MSLACK, P_OBJ, P_QMAX1, P_QMIN1, P_REFINE, P_ROLLOUT,
                           P_TMAX1,
                           P_VMAX1, certify_state)
 from .dynamics import bias, mass_matrix, solve2, zoh_step
@@ -236,7 +236,7 @@ def ray_candidate(P, q1, q2, dq1, dq2, cq, cv):
 
 
 @njit(cache=True)
-def accept(P, q1, q2, dq1, dq2, t1, t2, xj, bj, timing):
+def accept(P, q1, q2, dq1, dq2, t1, t2, xj, bj, timing, strict=True):
     """Is holding torque ``t`` over the next step certified? (docs/design.md §4)
 
     Guard (``P_ROLLOUT = 1``): the held step stays inside the limits and the backup plan
@@ -246,21 +246,26 @@ def accept(P, q1, q2, dq1, dq2, t1, t2, xj, bj, timing):
     ``t`` stays inside and the lagged plan, starting with ``bj`` (the backup torque the
     guard outputs at ``xj``), is safe.
     Foil (``P_ROLLOUT = 0``): the exact step's end state has a certified stopping path.
+
+    A new action (``strict``) must clear the margins by ``P_MSLACK`` more than the backup
+    plan's own next torque does: the plan re-planned from the measured state, which the
+    plant integrated a little differently, then still passes (docs/design.md §4.4).
     """
     if P[P_ROLLOUT] == 0.0:
         return exact_check(P, q1, q2, dq1, dq2, t1, t2) == 1
+    sl = P[P_MSLACK] if strict else 0.0
     if timing != 2:
-        ok, n1, n2, w1, w2 = step_inside(P, q1, q2, dq1, dq2, t1, t2)
+        ok, n1, n2, w1, w2 = step_inside(P, q1, q2, dq1, dq2, t1, t2, sl)
         if not ok:
             return False
-        safe, _ = rollout(P, n1, n2, w1, w2, 0, 0.0, 0.0)
+        safe, _ = rollout(P, n1, n2, w1, w2, 0, 0.0, 0.0, sl)
         if not safe:
             return False
     if timing != 0:
-        ok, n1, n2, w1, w2 = step_inside(P, xj[0], xj[1], xj[2], xj[3], t1, t2)
+        ok, n1, n2, w1, w2 = step_inside(P, xj[0], xj[1], xj[2], xj[3], t1, t2, sl)
         if not ok:
             return False
-        safe, _ = rollout(P, n1, n2, w1, w2, 1, bj[0], bj[1])
+        safe, _ = rollout(P, n1, n2, w1, w2, 1, bj[0], bj[1], sl)
         if not safe:
             return False
     return True
@@ -352,10 +357,16 @@ def guard_kernel(P, q1, q2, dq1, dq2, tn1, tn2, qn1, qn2, pu1, pu2, timing):
 
     # Soft approach: never aim faster toward a stopping target than κ·e. With the step
     # e' = e − (v + w)δt/2 and w = κ e, the distance obeys e₊ = (1 − c) e − c e₋ with
-    # c = κδt/2, whose roots are real and positive for c < 3 − 2√2: the joint settles onto
+    # c = κδt/2, whose roots are real and positive for c < 3 − 2√2 ≈ 0.17: the joint settles onto
     # its target monotonically instead of alternating ±v every step (the trapezoidal
     # step's Nyquist mode, which eq 30 alone excites at a limit).
-    kap = 0.3 * idt
+    # κ = 0.2/δt also keeps the target stoppable by the backup plan (which, braking at
+    # c = 1/4 of the speed per step, travels 3.5 v δt), measured to the plan's own margin.
+    kap = 0.2 * idt
+    if P[P_ROLLOUT] != 0.0:
+        # aim a little inside the margin a new action must clear, so that a joint resting
+        # at it is drawn back in rather than held on the boundary
+        ms = max(ms, P[P_MGRID_PLAN] + 4.0 * P[P_MSLACK])
     e_up1 = P[P_QMAX1] - ms - q1
     e_dn1 = q1 - P[P_QMIN1] - ms
     e_up2 = P[P_QMAX1 + 2] - ms - q2
@@ -419,7 +430,7 @@ def guard_kernel(P, q1, q2, dq1, dq2, tn1, tn2, qn1, qn2, pu1, pu2, timing):
         # plan) and the goal torque: the most of the goal the plan allows.
         ub1, ub2 = backup_torque(P, q1, q2, dq1, dq2)
         boxes += 1
-        if accept(P, q1, q2, dq1, dq2, ub1, ub2, xj, bj, timing):
+        if accept(P, q1, q2, dq1, dq2, ub1, ub2, xj, bj, timing, False):
             # The goal: the realizable acceleration nearest the target's, never pushing a
             # joint toward a limit to get another one closer (clipping each torque alone
             # would change the direction of the motion).
@@ -445,6 +456,11 @@ def guard_kernel(P, q1, q2, dq1, dq2, tn1, tn2, qn1, qn2, pu1, pu2, timing):
                     shi = s
             t1 = ub1 + slo * (g1 - ub1)
             t2 = ub2 + slo * (g2 - ub2)
+            if slo < 1.0:
+                # A joint blocked at its limit stops the line search for both: move each
+                # joint's acceleration toward its goal alone, the other's kept.
+                t1, t2, boxes = _coordinate_push(P, q1, q2, dq1, dq2, m11, m12, m22, h1, h2,
+                                                 t1, t2, ga1, ga2, xj, bj, timing, boxes)
             e1, e2 = solve2(m11, m12, m22, t1 - h1, t2 - h2)
             c1 = dq1 + e1 * dt
             c2 = dq2 + e2 * dt
@@ -455,9 +471,46 @@ def guard_kernel(P, q1, q2, dq1, dq2, tn1, tn2, qn1, qn2, pu1, pu2, timing):
     if have:
         return bt1, bt2, MODE_RESCHEDULED, boxes, bw1, bw2
 
-    # Fallback: the braking policy itself, uncertified (reported as mode 2).
-    t1, t2 = backup_torque(P, q1, q2, dq1, dq2)
+    # Fallback (mode 2): no torque is certified; the least overshoot the plans predict.
+    t1, t2 = fallback_torque(P, q1, q2, dq1, dq2)
     return t1, t2, MODE_FALLBACK, boxes, 0.0, 0.0
+
+
+@njit(cache=True)
+def _coordinate_push(P, q1, q2, dq1, dq2, m11, m12, m22, h1, h2, t1, t2, ga1, ga2,
+                     xj, bj, timing, boxes):
+    """From a certified torque ``t``, bisect each joint's acceleration toward the goal's
+    (``ga``), the other joint's acceleration held; only realizable, certified points are
+    taken."""
+    tm1 = P[P_TMAX1]
+    tm2 = P[P_TMAX1 + 1]
+    a1, a2 = solve2(m11, m12, m22, t1 - h1, t2 - h2)
+    for i in range(2):
+        cur = a1 if i == 0 else a2
+        goal = ga1 if i == 0 else ga2
+        if cur == goal:
+            continue
+        lo = cur
+        hi = goal
+        for it in range(int(P[P_LSITER]) - 2):
+            c = goal if it == 0 else 0.5 * (lo + hi)
+            b1 = c if i == 0 else a1
+            b2 = c if i == 1 else a2
+            u1 = m11 * b1 + m12 * b2 + h1
+            u2 = m12 * b1 + m22 * b2 + h2
+            ok = abs(u1) <= tm1 and abs(u2) <= tm2
+            boxes += 1
+            if ok and accept(P, q1, q2, dq1, dq2, u1, u2, xj, bj, timing):
+                lo = c
+                if it == 0:
+                    break
+            else:
+                hi = c
+        if i == 0:
+            a1 = lo
+        else:
+            a2 = lo
+    return m11 * a1 + m12 * a2 + h1, m12 * a1 + m22 * a2 + h2, boxes
 
 
 @njit(cache=True)

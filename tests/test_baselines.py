@@ -153,11 +153,13 @@ def test_cbf_reports_fallback_when_infeasible():
 
 def test_sampled_foil_violates_on_the_plant_where_the_interval_guard_does_not():
     """paper-low in closed loop: the foil lets the arm past its limit, whatever N: what it
-    lacks is the enclosure over each velocity box (it samples 3 points of it)."""
+    lacks is the enclosure over each velocity box (it samples 3 points of it) and the backup
+    plan. (Its overshoot is small since its fallback, shared with the guard, minimizes it.)"""
     from bench.runner import run
     from bench.scenarios import get_scenario
     sc = get_scenario("paper-low", 1e-3)
     guard = run(sc, "interval").metrics
     assert guard.max_violation_rad == 0.0
     for n in (3, 5, 25):
-        assert run(sc, "sampled", options={"n_samples": n}).metrics.max_violation_rad > 1e-5, n
+        m = run(sc, "sampled", options={"n_samples": n}).metrics
+        assert m.max_violation_rad > 0.0 and m.violation_steps > 0, n

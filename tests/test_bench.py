@@ -68,22 +68,36 @@ def test_bad_scenario_files_name_the_field(tmp_path, patch, field):
         load_scenarios(f)
 
 
-def test_randomized_scenarios_are_data_seeded_and_within_speed_limits(tmp_path):
+def test_randomized_scenarios_are_data_seeded_feasible_and_cover_the_space(tmp_path):
+    from bench.randomized import DTS
     from bench.scenarios import write_random_scenarios
-    a = load_scenarios(write_random_scenarios(tmp_path / "a.toml", 20, seed=3))
-    b = load_scenarios(write_random_scenarios(tmp_path / "b.toml", 20, seed=3))
-    c = load_scenarios(write_random_scenarios(tmp_path / "c.toml", 20, seed=4))
-    assert len(a) == 20 and (tmp_path / "a.toml").read_text() == (tmp_path / "b.toml").read_text()
-    assert set(a) != set(c)
-    for scs in a.values():
-        sc = scs[0]
+    from guard.backup import rollout
+    from guard.guard import param_vector
+    a = load_scenarios(write_random_scenarios(tmp_path / "a.toml", 40, seed=3))
+    b = load_scenarios(write_random_scenarios(tmp_path / "b.toml", 40, seed=3))
+    c = load_scenarios(write_random_scenarios(tmp_path / "c.toml", 40, seed=4,
+                                              masters=("gauss-seidel", "jacobi")))
+    assert len(a) == 40 and (tmp_path / "a.toml").read_text() == (tmp_path / "b.toml").read_text()
+    assert (tmp_path / "a.toml").read_text() != (tmp_path / "c.toml").read_text()
+    scs = [v[0] for v in a.values()]
+    assert {s.dt for s in scs} == set(DTS)
+    assert {s.arm.g for s in scs} == {0.0, 9.81}
+    assert {s.reference_spec["profile"] for s in scs} == {"sine", "multisine", "ramp", "paper", "steps"}
+    assert {s[0].master for s in c.values()} == {"gauss-seidel", "jacobi"}
+    for sc in scs:
+        lim = sc.limits
+        assert np.all(np.array(lim.q_min) < sc.q0) and np.all(np.array(sc.q0) < lim.q_max)
+        # the torque limits hold the arm against gravity anywhere, with 50 % to spare
+        m = sc.arm.model_vector()
+        assert lim.tau_max[0] >= 1.5 * (abs(m[3]) + abs(m[4])) and lim.tau_max[1] >= 1.5 * abs(m[4])
         v = np.array([sc.reference(t)[1] for t in np.arange(0, sc.t_end, 0.01)])
-        q = np.array([sc.reference(t)[0] for t in np.arange(0, sc.t_end, 0.01)])
-        assert np.all(np.abs(v) <= np.array(sc.limits.v_max))
-        assert np.all(np.array(sc.limits.q_min) < sc.q0) and np.all(np.array(sc.q0) < sc.limits.q_max)
-        assert sc.dt == 0.001 and sc.limits.tau_max != (2.5, 1.0)
-    assert any(np.any(np.abs(np.array([s[0].reference(t)[0] for t in np.arange(0, 3, 0.05)])) > 2.0944)
-               for s in a.values()), "some leave the workspace"
+        assert np.all(np.abs(v) <= np.array(lim.v_max))
+        # a stop inside the limits exists from the start (witnessed by braking)
+        P = param_vector(sc.arm, lim, sc.dt)
+        assert rollout(P, *sc.q0, *sc.dq0, 0, 0.0, 0.0)[0]
+    assert any(np.any((np.array([s.reference(t)[0] for t in np.arange(0, 3, 0.05)]) > s.limits.q_max)
+                      | (np.array([s.reference(t)[0] for t in np.arange(0, 3, 0.05)]) < s.limits.q_min))
+               for s in scs), "some leave the workspace"
     with pytest.raises(ScenarioError, match="--random"):
         write_random_scenarios(tmp_path / "d.toml", 0)
 

@@ -41,7 +41,7 @@ def test_fmus_validate_and_carry_units_and_docs(fmu_dir, name):
     assert md.defaultExperiment.stopTime == "5.0" and float(md.defaultExperiment.stepSize) == 0.001
     for v in md.modelVariables:
         assert v.description, v.name
-        if v.type == "Real" and not v.name.startswith(("paper_", "sine_", "ramp_", "multisine_")):
+        if v.type == "Real" and not v.name.startswith(("paper_", "sine_", "ramp_", "multisine_", "steps_")):
             assert v.unit, f"{name}.{v.name} has no unit"
         if v.causality == "output":
             assert v.initial == "exact"

@@ -1,0 +1,235 @@
+"""Each link of the recursive-feasibility argument (docs/design.md §4), tested alone.
+
+L1  the backup torque is within the torque limits;
+L2  it brakes: no joint is accelerated when braking both is realizable, and it is the best
+    such braking (the 2-D programme is solved exactly);
+L3  tail: if the plan from x is safe, so is the plan from the state its first torque reaches
+    (at once and one step late), also from a slightly perturbed state;
+L4  grid margin: between the integration grid's points a joint goes at most a_max h²/8
+    beyond them;
+L5  closed loop: every torque the guard applies is certified (no mode 2) and the plant stays
+    inside, on randomized scenarios under both master orderings with default parameters.
+"""
+import math
+
+import numpy as np
+import pytest
+
+from guard import PAPER_ARM, PAPER_HIGH, PAPER_LOW, GuardParams, IntervalGuard, Limits
+from guard import certificate as C
+from guard.backup import backup_accel, backup_torque, fallback_torque, pick_accel, rollout
+from guard.dynamics import bias, mass_matrix, zoh_step
+from guard.guard import max_acceleration, param_vector
+from guard.params import ArmParams
+
+ARMS = [(PAPER_ARM, PAPER_HIGH), (PAPER_ARM, PAPER_LOW),
+        (ArmParams.rods(1.0, 3.0, 0.4, 0.2, g=9.81), Limits((-1.5, -2.0), (1.0, 2.5), (2.0, 4.0), (30.0, 8.0))),
+        (PAPER_ARM, Limits(tau_max=(0.097, 1.45)))]
+
+
+def random_states(lim, rng, n, speed=1.0):
+    q = rng.uniform(np.array(lim.q_min) + 1e-3, np.array(lim.q_max) - 1e-3, (n, 2))
+    v = rng.uniform(-1, 1, (n, 2)) * np.array(lim.v_max) * speed
+    rest = rng.random((n, 2)) < 0.2
+    v[rest] = 0.0
+    return q, v
+
+
+@pytest.mark.parametrize("arm,lim", ARMS)
+@pytest.mark.parametrize("dt", [1e-3, 1e-2])
+def test_L1_L2_backup_torque_within_limits_and_braking(arm, lim, dt):
+    P = param_vector(arm, lim, dt)
+    rng = np.random.default_rng(1)
+    q, v = random_states(lim, rng, 400)
+    braking_possible = 0
+    for (q1, q2), (v1, v2) in zip(q, v):
+        t = np.array(backup_torque(P, q1, q2, v1, v2))
+        assert np.all(np.abs(t) <= np.array(lim.tau_max)), (q1, q2, v1, v2, t)
+        a = np.array(backup_accel(P, q1, q2, v1, v2))
+        m11, m12, m22 = mass_matrix(P, q2)
+        h = np.array(bias(P, q1, q2, v1, v2))
+        hold = np.linalg.solve([[m11, m12], [m12, m22]], -h)
+        tau_hold = h + np.array([[m11, m12], [m12, m22]]) @ np.zeros(2)
+        if np.all(np.abs(tau_hold) <= np.array(lim.tau_max)):
+            # a = 0 is realizable, so A ∩ B is not empty: the result must lie in B
+            braking_possible += 1
+            for i, vi in enumerate((v1, v2)):
+                lo, hi = sorted((0.0, -0.25 * vi / dt))
+                assert lo - 1e-9 * (1 + abs(lo)) <= a[i] <= hi + 1e-9 * (1 + abs(hi)), (i, a, vi)
+        del hold
+    assert braking_possible > 100
+
+
+def test_L2_pick_accel_is_optimal_against_a_dense_grid():
+    """The enumerated optimum is never beaten by any realizable point of a fine grid."""
+    rng = np.random.default_rng(2)
+    P = param_vector(PAPER_ARM, PAPER_LOW, 1e-3)
+    for _ in range(30):
+        q2 = rng.uniform(-2, 2)
+        v = rng.uniform(-3, 3, 2)
+        m11, m12, m22 = mass_matrix(P, q2)
+        h1, h2 = bias(P, 0.3, q2, v[0], v[1])
+        tm = np.array(PAPER_LOW.tau_max)
+        tgt = -0.25 * v / 1e-3
+        blo, bhi = np.minimum(tgt, 0), np.maximum(tgt, 0)
+        wlo, whi = rng.uniform(0.5, 2, 2), rng.uniform(0.5, 2, 2)
+        ax, ay = pick_accel(m11, m12, m22, h1, h2, tm[0], tm[1], blo, bhi, wlo, whi, tgt)
+        M = np.array([[m11, m12], [m12, m22]])
+
+        def score(a):
+            pen = sum(max(blo[i] - a[i], 0) * wlo[i] + max(a[i] - bhi[i], 0) * whi[i] for i in range(2))
+            return pen, sum(a[i] / tgt[i] for i in range(2) if tgt[i] != 0)
+
+        best = score((ax, ay))
+        assert np.all(np.abs(M @ [ax, ay] + [h1, h2]) <= tm * (1 + 1e-9))
+        # dense grid over the torque box = every realizable acceleration
+        T = np.stack(np.meshgrid(np.linspace(-tm[0], tm[0], 121), np.linspace(-tm[1], tm[1], 121)), -1).reshape(-1, 2)
+        A = np.linalg.solve(M, (T - [h1, h2]).T).T
+        for a in A:
+            p, r = score(a)
+            assert p >= best[0] - 1e-9 * (1 + best[0])
+            if p <= best[0] + 1e-12:
+                assert r <= best[1] + 1e-6 * (1 + abs(best[1]))
+
+
+@pytest.mark.parametrize("arm,lim", ARMS)
+@pytest.mark.parametrize("dt", [1e-3, 5e-3, 2e-2])
+def test_L3_tail_of_a_safe_plan_is_safe(arm, lim, dt):
+    """Recursive feasibility by construction: the plan's next state has a safe plan, for
+    the torque applied at once and one step late, and still after a 1e-12 perturbation
+    (the plant integrates with another step than the guard's prediction)."""
+    P = param_vector(arm, lim, dt)
+    nsub = int(P[C.P_NSUB])
+    rng = np.random.default_rng(3)
+    q, v = random_states(lim, rng, 300, speed=0.5)
+    safe = 0
+    for (q1, q2), (v1, v2) in zip(q, v):
+        if not rollout(P, q1, q2, v1, v2, 0, 0.0, 0.0)[0]:
+            continue
+        safe += 1
+        t = backup_torque(P, q1, q2, v1, v2)
+        n = zoh_step(P, q1, q2, v1, v2, t[0], t[1], dt, nsub)[:4]
+        assert rollout(P, *n, 0, 0.0, 0.0)[0], (q1, q2, v1, v2)
+        pert = np.array(n) + rng.uniform(-1e-12, 1e-12, 4)
+        assert rollout(P, *pert, 0, 0.0, 0.0)[0]
+    assert safe > 50
+    # one step late: the plan is (pending p, then β of the state before each step)
+    safe = 0
+    for (q1, q2), (v1, v2) in zip(q, v):
+        p = backup_torque(P, q1, q2, v1, v2)
+        if not rollout(P, q1, q2, v1, v2, 1, p[0], p[1])[0]:
+            continue
+        safe += 1
+        nxt = backup_torque(P, q1, q2, v1, v2)
+        n = zoh_step(P, q1, q2, v1, v2, p[0], p[1], dt, nsub)[:4]
+        assert rollout(P, *n, 1, nxt[0], nxt[1])[0]
+    assert safe > 50
+
+
+def test_L4_grid_margin_covers_turnarounds_between_grid_points():
+    """A joint turning around at its limit peaks between grid points by ≤ a_max h²/8."""
+    arm, lim = PAPER_ARM, PAPER_HIGH
+    dt = 1e-2
+    P = param_vector(arm, lim, dt)
+    nsub = int(P[C.P_NSUB])
+    h = dt / nsub
+    bound = max_acceleration(arm, lim) * h * h / 8
+    assert P[C.P_MGRID] >= P[C.P_MHARD] + bound
+    rng = np.random.default_rng(4)
+    worst = 0.0
+    for _ in range(200):
+        q = rng.uniform(-1, 1, 2)
+        v = rng.uniform(-3, 3, 2)
+        t = rng.uniform(-1, 1, 2) * np.array(lim.tau_max)
+        coarse = zoh_step(P, q[0], q[1], v[0], v[1], t[0], t[1], dt, nsub)
+        fine = [q.copy()]
+        x = (q[0], q[1], v[0], v[1])
+        for _ in range(nsub * 50):
+            x = zoh_step(P, *x, t[0], t[1], h / 50, 1)[:4]
+            fine.append(np.array(x[:2]))
+        fine = np.array(fine)
+        worst = max(worst, fine[:, 0].max() - coarse[5], fine[:, 1].max() - coarse[7],
+                    coarse[4] - fine[:, 0].min(), coarse[6] - fine[:, 1].min())
+    assert worst <= bound
+
+
+def test_backup_moves_a_resting_joint_only_away_from_its_limit():
+    """Joint 2 at rest 1 µrad below its upper limit while joint 1 brakes hard: through the
+    coupling the backup may have to move joint 2, but never toward the limit."""
+    lim = Limits(tau_max=(2.5, 0.05))
+    P = param_vector(PAPER_ARM, lim, 1e-3)
+    for q2 in (lim.q_max[1] - 1e-6, lim.q_min[1] + 1e-6):
+        for v1 in (-3.0, -1.0, 1.0, 3.0):
+            a = backup_accel(P, 0.0, q2, v1, 0.0)
+            toward = a[1] if q2 > 0 else -a[1]
+            assert toward <= 1e-9, (q2, v1, a)
+
+
+def _prop_brake(P, q1, q2, v1, v2, dt):
+    """The 0.1 fallback, for comparison: one fraction s of a one-step stop for both joints."""
+    m11, m12, m22 = mass_matrix(P, q2)
+    h1, h2 = bias(P, q1, q2, v1, v2)
+    d = -np.array([m11 * v1 + m12 * v2, m12 * v1 + m22 * v2]) / dt
+    h = np.array([h1, h2])
+    tm = P[[C.P_TMAX1, C.P_TMAX2]]
+    s = 1.0
+    for i in range(2):
+        if d[i] > 0:
+            s = min(s, (tm[i] - h[i]) / d[i])
+        elif d[i] < 0:
+            s = min(s, (-tm[i] - h[i]) / d[i])
+    return np.clip(h + max(s, 0.0) * d, -tm, tm)
+
+
+def _overshoot(P, x, policy, dt, steps=3000):
+    nsub = int(P[C.P_NSUB])
+    over = 0.0
+    for _ in range(steps):
+        t = policy(*x)
+        z = zoh_step(P, *x, t[0], t[1], dt, nsub)
+        x = z[:4]
+        over = max(over, z[5] - P[C.P_QMAX1], z[7] - P[C.P_QMAX2],
+                   P[C.P_QMIN1] - z[4], P[C.P_QMIN2] - z[6])
+        if abs(x[2]) < 1e-9 and abs(x[3]) < 1e-9:
+            break
+    return over
+
+
+def best_overshoot_bound(P, lim, v, e, i, reach=0.5):
+    """Lower bound on any stop's overshoot [rad] of joint 2 (``i = 1``) moving at ``v`` > 0
+    toward its upper limit ``e`` away: no torque within the limits decelerates it faster
+    than ``D = max (|M⁻¹₂₁| τ1 + |M⁻¹₂₂| τ2 + |(M⁻¹ h)₂|)`` over the postures it can pass
+    (``q2`` from ``e`` below the limit to ``reach`` beyond) and speeds ``|q̇1| ≤ v1_max``,
+    ``0 ≤ q̇2 ≤ v``; so it travels at least ``v²/2D``."""
+    assert i == 1
+    tm = np.array(lim.tau_max)
+    dmax = 0.0
+    for q2 in np.linspace(lim.q_max[1] - e, lim.q_max[1] + reach, 41):
+        m11, m12, m22 = mass_matrix(P, q2)
+        Mi = np.linalg.inv([[m11, m12], [m12, m22]])
+        for v1 in np.linspace(-lim.v_max[0], lim.v_max[0], 21):
+            for v2 in np.linspace(0, v, 11):
+                h = np.array(bias(P, 0.0, q2, v1, v2))
+                dmax = max(dmax, float(np.abs(Mi[1]) @ tm + abs(Mi[1] @ h)))
+    return max(0.0, v * v / (2 * dmax) - e)
+
+
+def test_no_certificate_start_overshoot_is_bounded_and_beats_proportional_braking():
+    """Weak joint 1 (0.097 N·m), strong joint 2 heading for its limit too fast to stop: the
+    fallback brakes joint 2 as hard as the coupled limits allow, joint 1 yielding. Its
+    overshoot is within 60 % of a (loose: Coriolis at its worst) lower bound on what any controller could do, and below
+    both the braking policy's (joint 1 held) and proportional braking's (the 0.1 fallback)."""
+    lim = Limits(tau_max=(0.097, 1.45))
+    dt = 1e-3
+    P = param_vector(PAPER_ARM, lim, dt)
+    e = 0.02
+    for v1, v2 in ((0.5, 3.0), (-0.5, 3.0), (0.0, 2.5)):
+        x = (0.0, lim.q_max[1] - e, v1, v2)
+        assert not rollout(P, *x, 0, 0.0, 0.0)[0]
+        ours = _overshoot(P, x, lambda *s: fallback_torque(P, *s), dt)
+        held = _overshoot(P, x, lambda *s: backup_torque(P, *s), dt)
+        prop = _overshoot(P, x, lambda *s: _prop_brake(P, *s, dt), dt)
+        bound = best_overshoot_bound(P, lim, v2, e, 1)
+        assert ours < prop
+        assert bound > 0
+        assert ours <= held and ours <= 1.6 * bound, (ours, held, prop, bound)
