@@ -7,8 +7,10 @@ What fmpy does, stated (and tested) rather than assumed:
   reference, not the arm's initial state; its first torque is computed for that state;
 - outputs are read after each ``doStep``, so a result row stamped ``t`` holds the values
   at ``t + δt``;
-- parameter bindings of the SSD are not applied by ``simulate_ssp``; the guard's
-  ``delay_steps`` comes from the SSP's own ``resources/guard.ssv`` passed explicitly.
+- parameter bindings of the SSD are not applied by ``simulate_ssp``: run as is, the guard
+  has its default ``delay_steps = -1`` (unknown master: every torque certified for both
+  timings); the SSP's own ``resources/guard.ssv`` (``delay_steps = 1``) is applied only
+  when passed explicitly (``with_parameter_set=True``).
 """
 from __future__ import annotations
 
@@ -44,9 +46,10 @@ class SSPResult:
         return float(np.max(self.raw["arm.violation"]))
 
 
-def run_ssp_fmpy(ssp_path, t_end: float = 5.0, dt: float = 1e-3) -> SSPResult:
+def run_ssp_fmpy(ssp_path, t_end: float = 5.0, dt: float = 1e-3,
+                 with_parameter_set: bool = True) -> SSPResult:
     from fmpy.ssp.simulation import simulate_ssp
 
-    rows = simulate_ssp(str(ssp_path), start_time=0.0, stop_time=t_end, step_size=dt,
-                        parameter_set=guard_parameter_set(ssp_path))
+    kw = {"parameter_set": guard_parameter_set(ssp_path)} if with_parameter_set else {}
+    rows = simulate_ssp(str(ssp_path), start_time=0.0, stop_time=t_end, step_size=dt, **kw)
     return SSPResult(rows, dt)

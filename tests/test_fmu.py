@@ -16,6 +16,7 @@ import pytest
 from bench.runner import run
 from bench.scenarios import get_scenario
 from fmu_src.build import build_all
+from fmu_src.ssp import run_ssp_fmpy
 from fmu_src.check import fmutool_check, validate
 from fmu_src.master import FMUInstance, run_fmus
 
@@ -91,7 +92,6 @@ def test_cli_simulate_via_fmu_writes_the_same_trace(fmu_dir, tmp_path, monkeypat
 
 
 def _ssp_fmpy(fmu_dir, t_end):
-    from fmu_src.ssp import run_ssp_fmpy
     return run_ssp_fmpy(fmu_dir / "armguard.ssp", t_end, 1e-3)
 
 
@@ -123,6 +123,39 @@ def test_libcosim_runs_the_ssp_and_differs_from_fmpy_only_by_initialization(fmu_
     d = np.abs(c["arm.q1"] - f["arm.q1"][:n])
     # identical until that first torque reaches the arm (step 2), then a small drift
     assert d[0] == 0.0 and 0.0 < d.max() < 1e-2
+
+
+def test_ssp_as_is_under_fmpy_is_safe_with_default_parameters(fmu_dir):
+    """``fmpy.ssp.simulate_ssp`` ignores the SSP's parameter binding: the guard then runs
+    with its defaults (delay_steps = -1) under fmpy's Jacobi stepping, and must be safe."""
+    r = run_ssp_fmpy(fmu_dir / "armguard.ssp", 2.0, 1e-3, with_parameter_set=False)
+    assert r.max_violation_rad == 0.0
+    assert r["arm.q1"].max() > 2.09, "the run must actually reach the limit"
+
+
+def test_ecos_runs_the_ssp_with_a_plain_init_and_stays_safe(fmu_dir):
+    """ecos (a fourth host) applies guard.ssv only when asked: a plain init() runs the
+    guard's defaults, a Jacobi master. Both must be violation-free."""
+    pytest.importorskip("ecospy", reason="ecospy (extra 'hosts') not installed")
+    try:
+        from fmu_src.ecos import run_ssp_ecos
+        plain = run_ssp_ecos(fmu_dir / "armguard.ssp", 2.0, 1e-3)
+    except OSError as e:  # the engine's shared library needs libtbb12
+        pytest.skip(f"ecos cannot load here (apt-get install libtbb12): {e}")
+    assert plain.delay_steps == -1 and plain.max_violation_rad == 0.0
+    assert plain["arm::q1"].max() > 2.09
+    bound = run_ssp_ecos(fmu_dir / "armguard.ssp", 2.0, 1e-3, parameter_set="guard")
+    assert bound.delay_steps == 1 and bound.max_violation_rad == 0.0
+
+
+@pytest.mark.parametrize("dt", [1e-3, 1e-2, 2e-2])
+@pytest.mark.parametrize("name", ["paper-high", "paper-low"])
+def test_fmu_default_parameters_are_safe_under_a_jacobi_master(fmu_dir, name, dt):
+    """The FMU as shipped (no delay_steps set), torque applied one step late."""
+    from fmu_src.master import run_fmus
+    tr = run_fmus(get_scenario(name, dt), fmu_dir=fmu_dir, order="jacobi")
+    m = tr.metrics()
+    assert m.max_violation_rad == 0.0 and m.fallbacks == 0
 
 
 def _c_host(tmp_path):
