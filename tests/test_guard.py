@@ -26,7 +26,8 @@ def runs_1ms():
     return {n: run(n, 1e-3) for n in LIMITS}
 
 
-@pytest.mark.parametrize("name,excess", [("paper-high", 5e-4), ("paper-low", 5e-3)])
+# Thresholds: measured 1.6e-5 and 1.3e-4 rad; about 3x headroom.
+@pytest.mark.parametrize("name,excess", [("paper-high", 5e-5), ("paper-low", 5e-4)])
 def test_paper_scenarios_1ms_safe_and_tracking(runs_1ms, name, excess):
     tr = runs_1ms[name]
     m = tr.metrics()
@@ -34,7 +35,7 @@ def test_paper_scenarios_1ms_safe_and_tracking(runs_1ms, name, excess):
     tau = tr.tau[:-1]
     assert np.all(np.abs(tau) <= np.array(LIMITS[name].tau_max) * (1 + 1e-12))
     assert m.excess_rms_rad <= excess
-    assert m.fallbacks <= 2, "fallbacks at 1 ms should be (nearly) absent"
+    assert m.fallbacks == 0, "every applied torque must be certified"
     assert m.interventions > 100, "the guard must actually have had to act"
 
 
@@ -63,10 +64,51 @@ def test_delay_compensation_keeps_a_jacobi_loop_safe():
     assert m.max_violation_rad == 0.0
 
 
-def test_delay_unaware_guard_is_not_guaranteed_under_delay():
-    """Without compensation a one-step delay breaks the prediction; we report, not assert safety."""
-    m = run("paper-high", 1e-2, delay_steps=1).metrics()
-    assert m.max_violation_rad >= 0.0
+@pytest.mark.parametrize("dt", [1e-3, 2e-3, 5e-3, 1e-2, 2e-2])
+@pytest.mark.parametrize("name", sorted(LIMITS))
+def test_default_parameters_are_safe_under_a_jacobi_master(name, dt):
+    """delay_steps left at its default (unknown master), torque applied one step late."""
+    m = run(name, dt, delay_steps=1).metrics()
+    assert m.max_violation_rad == 0.0 and m.fallbacks == 0
+
+
+@pytest.mark.parametrize("world,expected", [(0, 0), (1, 2)])
+def test_master_ordering_is_identified_from_the_measurements(world, expected):
+    lim = LIMITS["paper-high"]
+    ref = PaperReference()
+    g = IntervalGuard(PAPER_ARM, lim, 1e-3)
+    assert g.timing == 1
+    q0, dq0, _ = ref(0.0)
+    simulate(g, Plant(PAPER_ARM, lim, q0, dq0), ref, 1e-3, 0.05, delay_steps=world)
+    assert g.timing == expected
+    g.reset()
+    assert g.timing == 1
+
+
+def test_noise_keeps_both_timings_certified():
+    """With measurement noise far above the gap between the two predictions, nothing is
+    ruled out: the guard keeps certifying for both timings."""
+    lim = LIMITS["paper-high"]
+    ref = PaperReference()
+    g = IntervalGuard(PAPER_ARM, lim, 1e-3)
+    q0, dq0, _ = ref(0.0)
+    simulate(g, Plant(PAPER_ARM, lim, q0, dq0), ref, 1e-3, 0.05, noise_std=1e-3, delay_steps=1)
+    assert g.timing == 1
+
+
+def test_guard_memory_round_trips_and_rejects_malformed_state():
+    g = IntervalGuard(PAPER_ARM, PAPER_HIGH, 1e-3)
+    ref = PaperReference()
+    q0, dq0, _ = ref(0.0)
+    simulate(g, Plant(PAPER_ARM, PAPER_HIGH, q0, dq0), ref, 1e-3, 0.02)
+    mem = g.memory()
+    h = IntervalGuard(PAPER_ARM, PAPER_HIGH, 1e-3)
+    h.restore(mem)
+    assert h.memory() == mem
+    with pytest.raises(ValueError, match="timing"):
+        h.restore({**mem, "timing": 7})
+    with pytest.raises(ValueError, match="last"):
+        h.restore({**mem, "last": [math.nan, 0.0]})
 
 
 def test_bad_inputs_give_mode_3_and_defined_output():

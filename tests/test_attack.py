@@ -1,0 +1,52 @@
+"""The adversary: a quick `armguard attack`, replay of what it writes, and the pinned
+regression set of the worst scenarios found so far (docs/design.md §7)."""
+from pathlib import Path
+
+import pytest
+
+from bench.attack import attack
+from bench.runner import run
+from bench.scenarios import load_scenarios
+
+REGRESSION = Path(__file__).with_name("data") / "regression_scenarios.toml"
+
+
+@pytest.fixture(scope="module")
+def quick_attack():
+    return attack(n_random=6, rounds=1, population=4, seed=5, t_end=1.0, jobs=1, progress=False)
+
+
+def test_quick_attack_finds_no_violation_and_no_fallback(quick_attack):
+    res = quick_attack
+    assert len(res.trials) == 10 and len(res.best_per_round) == 2
+    # the cross-entropy round searches near the worst: the best-so-far never increases
+    assert res.best_per_round[1] <= res.best_per_round[0]
+    assert res.min_clearance_rad >= 0.0, res.summary()
+    assert all(t.fallbacks == 0 for t in res.trials), res.summary()
+    assert {t.entry["master"] for t in res.trials} <= {"gauss-seidel", "jacobi"}
+
+
+def test_attack_is_seeded_and_its_worst_cases_replay(quick_attack, tmp_path):
+    again = attack(n_random=6, rounds=0, population=1, seed=5, t_end=1.0, jobs=1, progress=False)
+    assert [t.x for t in again.trials] == [t.x for t in quick_attack.trials[:6]]
+    path = quick_attack.write(tmp_path / "worst.toml", k=2)
+    lib = load_scenarios(path)
+    assert len(lib) == 2
+    worst = quick_attack.worst[0]
+    m = run(lib["attack-5-0"][0], "interval").metrics
+    assert m.min_clearance_rad == pytest.approx(worst.clearance_rad, abs=1e-12)
+
+
+def test_attack_rejects_bad_arguments():
+    with pytest.raises(ValueError, match="population"):
+        attack(population=0)
+    with pytest.raises(ValueError, match="elite"):
+        attack(elite=1.5)
+
+
+@pytest.mark.parametrize("name", sorted(load_scenarios(REGRESSION)))
+def test_pinned_regression_scenarios_stay_safe(name):
+    sc = load_scenarios(REGRESSION)[name][0]
+    m = run(sc, "interval").metrics
+    assert m.max_violation_rad == 0.0 and m.violation_steps == 0
+    assert m.fallbacks == 0
