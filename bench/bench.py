@@ -3,7 +3,7 @@
 Tasks are plain, picklable tuples, so the same code runs in local worker processes
 (``--jobs``, default: the core count) or on a Dask cluster (``--executor dask --scheduler
 ADDRESS``; Dask is imported only then). Results: ``results.json`` (a list of records with
-the metric names of DESIGN §6 plus ``scenario``, ``guard``, ``dt``, ``variant``) and
+the metric names of docs/design.md §8 plus ``scenario``, ``guard``, ``dt``, ``variant``) and
 ``results.csv``; the traces of the 1 ms runs go to ``traces/`` for the report's figures.
 """
 from __future__ import annotations

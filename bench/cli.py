@@ -1,4 +1,4 @@
-"""``armguard`` command line: a thin layer over the library (DESIGN §7)."""
+"""``armguard`` command line: a thin layer over the library (docs/design.md §7)."""
 from __future__ import annotations
 
 import argparse

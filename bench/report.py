@@ -281,7 +281,7 @@ def _fig_weights(figdir, recs):
 
 
 ASSUMPTIONS = """\
-- Plant: planar rigid two-link arm of DESIGN §1, links as uniform slender rods (lci = li/2,
+- Plant: planar rigid two-link arm of docs/design.md §1, links as uniform slender rods (lci = li/2,
   Ii = mi li²/12; the paper gives only masses and lengths), horizontal (g = 0) unless the
   scenario says otherwise. Integrated with RK4 sub-steps of ≤ 0.1 ms under a zero-order-hold
   torque clipped to the actuator limits; violations are measured on the sub-step grid.

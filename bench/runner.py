@@ -21,7 +21,7 @@ class RunResult:
     metrics: Metrics
 
     def record(self) -> dict:
-        """A flat record for results.json/csv (DESIGN §6 names plus keys)."""
+        """A flat record for results.json/csv (docs/design.md §8 names plus keys)."""
         return {"scenario": self.scenario.name, "guard": self.method, "dt": self.scenario.dt,
                 "via": self.via, **self.metrics.as_dict()}
 

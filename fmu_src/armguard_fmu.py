@@ -1,7 +1,7 @@
 """ArmGuard.fmu: the interval guard as an FMI 2.0 co-simulation slave (thin adapter)."""
 import math
 
-import scipy.linalg  # noqa: F401  - loaded before numba does it lazily (host abort at exit, DESIGN §3a)
+import scipy.linalg  # noqa: F401  - loaded before numba does it lazily (host abort at exit, docs/design.md §10)
 
 from fmu_common import ArmguardSlave, arm_and_limits, declare_arm, numba_cache_dir
 

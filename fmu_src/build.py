@@ -48,7 +48,8 @@ td,th{{border:1px solid #ccc;padding:2px 6px}}table{{border-collapse:collapse}}<
 Defaults: the paper's arm as uniform slender rods (lc = l/2, I = m l²/12) with the paper-high limits.</li>
 <li>FMI 2.0 co-simulation; the communication step is the control period δt. At communication
 point t the guard reads state and reference at t and sets the torque held over [t, t+δt]; a
-Jacobi master delays it one step (set <code>delay_steps=1</code>).</li>
+Jacobi master applies it one step late. The default <code>delay_steps=-1</code> certifies every
+torque for both timings; a host that knows may set 0 (Gauss–Seidel) or 1 (Jacobi).</li>
 <li>Runs in the host's Python (pythonfmu): numpy, numba and scipy must be installed there; a C
 host must load libpython first. Bad inputs give a logged warning and mode 3 (zero torque if not
 finite, braking otherwise); no exception reaches the host.</li></ul>
@@ -131,7 +132,8 @@ _SOURCES = {"reference": "Reference", "guard": "ArmGuard", "arm": "TwoLinkArm"}
 
 def write_ssp(dest: Path, fmu_dir: Path, delay_steps: int = 1) -> Path:
     """``armguard.ssp``: Reference → ArmGuard → TwoLinkArm, with ``guard.delay_steps`` bound
-    to 1 through an SSV parameter file (a Jacobi master delays the torque one step)."""
+    to 1 through an SSV parameter file (a Jacobi master delays the torque one step; the guard's
+    default, -1, is safe for masters that ignore the binding)."""
     comps = []
     for comp, fmu in _SOURCES.items():
         conns = "\n".join(f'          <ssd:Connector name="{n}" kind="{k}"><ssc:Real/></ssd:Connector>'

@@ -25,7 +25,7 @@ def numba_cache_dir() -> str:
 
     Each instantiation extracts the FMU to a fresh folder, and numba keys its cache by the
     source path: imported from there, the kernels would recompile (~15 s) every time
-    (DESIGN §3a). So the shipped copy (``resources/guard``) is copied once to
+    (docs/design.md §10). So the shipped copy (``resources/guard``) is copied once to
     ``~/.cache/armguard/lib/<content hash>/guard`` and imported from there. A ``guard``
     already imported by the host process (our own fmpy master) is left as it is.
     """

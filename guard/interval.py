@@ -1,10 +1,10 @@
 """Sound interval arithmetic on pairs of floats, compiled with numba.
 
 Every bound is widened outward after it is computed, so an enclosure computed here
-contains the exact real result (DESIGN §3). Widening is ``x ± max(|x|·2⁻⁵¹, 2⁻⁹⁰⁰)``:
+contains the exact real result (docs/design.md §3). Widening is ``x ± max(|x|·2⁻⁵¹, 2⁻⁹⁰⁰)``:
 at least one ulp for basic operations (which round to nearest, error ≤ ½ ulp), and the
 absolute floor keeps results out of the subnormal range, where every later operation
-would run ~5× slower (DESIGN §3a). Library ``sin``/``cos``/``exp``/``log`` (glibc, < 1 ulp)
+would run ~5× slower (docs/design.md §10). Library ``sin``/``cos``/``exp``/``log`` (glibc, < 1 ulp)
 are widened by ``2⁻⁴⁹`` relative (≥ 4 ulp).
 
 An interval is passed as two floats ``lo, hi`` and returned as a tuple ``(lo, hi)``.

@@ -1,4 +1,4 @@
-"""Metrics of DESIGN §6, computed from a recorded trace (plain arrays in, a record out)."""
+"""Metrics of docs/design.md §8, computed from a recorded trace (plain arrays in, a record out)."""
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass

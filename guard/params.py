@@ -21,7 +21,7 @@ def _check_positive(obj, names):
 
 @dataclass(frozen=True)
 class ArmParams:
-    """Rigid planar two-link arm (DESIGN §1).
+    """Rigid planar two-link arm (docs/design.md §1).
 
     Parameters
     ----------

@@ -1,4 +1,4 @@
-"""Rescheduling search (paper Section IV; DESIGN §2.4–2.6, §3) in one numba call.
+"""Rescheduling search (paper Section IV; docs/design.md §2, §4) in one numba call.
 
 One guard step, from the measured state and the nominal torque:
 
@@ -191,7 +191,7 @@ def _lb(wt1, wt2, l1, h1, l2, h2):
 
 @njit(cache=True)
 def ray_candidate(P, q1, q2, dq1, dq2, cq, cv):
-    """Next velocity keeping each joint on its current stopping ray (DESIGN §3).
+    """Next velocity keeping each joint on its current stopping ray (docs/design.md §3).
 
     The trapezoidal next state lands on the same phase-plane ray, so the rest of the stop
     is a sub-path of the one certified at the previous step. A joint already inside the

@@ -1,6 +1,6 @@
 """Pure-Python simulator: the true plant under zero-order-hold torque, and a runner.
 
-The plant integrates the continuous dynamics of DESIGN §1 with RK4 sub-steps of at most
+The plant integrates the continuous dynamics of docs/design.md §1 with RK4 sub-steps of at most
 ``max_substep`` seconds, clipping torques to its actuator limits. The runner steps
 reference → controller → plant (Gauss–Seidel, no delay) and records a :class:`Trace`.
 """
