@@ -121,30 +121,43 @@ def cmd_demo(a) -> int:
 def build_parser() -> argparse.ArgumentParser:
     from .methods import METHODS
 
+    from importlib.metadata import PackageNotFoundError, version
+    try:
+        ver = version("armguard")
+    except PackageNotFoundError:  # pragma: no cover - running from a bare checkout
+        ver = "unknown"
     p = argparse.ArgumentParser(prog="armguard", description=__doc__)
+    p.add_argument("--version", action="version", version=f"armguard {ver}")
     sub = p.add_subparsers(dest="cmd", required=True)
     s = sub.add_parser("simulate", help="run one guard on one scenario; CSV + figures")
-    s.add_argument("--scenario", required=True)
+    s.add_argument("--scenario", required=True, help="scenario name (see bench/scenarios.toml)")
     s.add_argument("--guard", default="interval", help=f"one of {sorted(METHODS)}")
     s.add_argument("--dt", type=_positive_float("--dt"), default=None, help="control period [s]")
-    s.add_argument("--via", choices=["python", "fmu"], default="python")
+    s.add_argument("--via", choices=["python", "fmu"], default="python",
+                   help="run in Python (default) or through the three FMUs in fmpy")
     s.add_argument("--out", default=None, help="CSV path (figures beside it)")
-    s.add_argument("--no-figures", action="store_true")
-    s.add_argument("--scenarios-file", default=None)
+    s.add_argument("--no-figures", action="store_true", help="write the CSV only")
+    s.add_argument("--scenarios-file", default=None,
+                   help="scenario file to read instead of the library (e.g. an attack's output)")
     s.set_defaults(func=cmd_simulate)
     for name, func, hlp in (("build", cmd_build, "build the FMUs and the SSP"),
                             ("check", cmd_check, "validate the FMUs and smoke-simulate them")):
         s = sub.add_parser(name, help=hlp)
-        s.add_argument("--dest", default="dist/fmu")
+        s.add_argument("--dest", default="dist/fmu", help="FMU folder (default dist/fmu)")
         s.set_defaults(func=func)
     s = sub.add_parser("bench", help="every guard × scenario, in parallel")
-    s.add_argument("--scenarios", nargs="+", default=None)
-    s.add_argument("--guards", nargs="+", default=None)
-    s.add_argument("--jobs", type=_positive_int("--jobs"), default=os.cpu_count() or 1)
-    s.add_argument("--out", default="reports")
-    s.add_argument("--executor", choices=["local", "dask"], default="local")
+    s.add_argument("--scenarios", nargs="+", default=None,
+                   help="scenario names (default: every scenario of the file)")
+    s.add_argument("--guards", nargs="+", default=None,
+                   help=f"methods to run (default: all of {sorted(METHODS)})")
+    s.add_argument("--jobs", type=_positive_int("--jobs"), default=os.cpu_count() or 1,
+                   help="worker processes (default: the core count)")
+    s.add_argument("--out", default="reports", help="output folder (default reports)")
+    s.add_argument("--executor", choices=["local", "dask"], default="local",
+                   help="local worker processes (default) or a Dask cluster")
     s.add_argument("--scheduler", default=None, help="Dask scheduler address")
-    s.add_argument("--scenarios-file", default=None)
+    s.add_argument("--scenarios-file", default=None,
+                   help="scenario file to read instead of the library")
     s.add_argument("--quick", action="store_true", help="1 ms runs only (skip δt sweeps)")
     s.add_argument("--random", type=_positive_int("--random"), default=None, metavar="N",
                    help="run N seeded randomized scenarios (written as data) instead of the library")
@@ -176,12 +189,13 @@ def build_parser() -> argparse.ArgumentParser:
                    help="scenario file to write (default reports/attack_scenarios.toml)")
     s.set_defaults(func=cmd_attack)
     s = sub.add_parser("report", help="HTML + Markdown report from reports/results.json")
-    s.add_argument("--out", default="reports")
+    s.add_argument("--out", default="reports", help="folder with results.json (default reports)")
     s.set_defaults(func=cmd_report)
     s = sub.add_parser("demo", help="build FMUs, run through fmpy, bench, report")
-    s.add_argument("--jobs", type=_positive_int("--jobs"), default=os.cpu_count() or 1)
-    s.add_argument("--out", default="reports")
-    s.add_argument("--quick", action="store_true")
+    s.add_argument("--jobs", type=_positive_int("--jobs"), default=os.cpu_count() or 1,
+                   help="worker processes (default: the core count)")
+    s.add_argument("--out", default="reports", help="output folder (default reports)")
+    s.add_argument("--quick", action="store_true", help="1 ms runs only (skip δt sweeps)")
     s.set_defaults(func=cmd_demo)
     return p
 
@@ -195,7 +209,8 @@ def main(argv=None) -> int:
         p.error("--scheduler: required with --executor dask (address of a Dask scheduler)")
     try:
         return a.func(a)
-    except (CLIError, ScenarioError) as e:
+    except (CLIError, ScenarioError, ValueError, FileNotFoundError) as e:
+        # user errors (a bad name, value or path): one line, exit status 2, no traceback
         print(f"armguard: error: {e}", file=sys.stderr)
         return 2
 

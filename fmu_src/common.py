@@ -64,7 +64,7 @@ class ArmguardSlave(Fmi2Slave):
 
     author = "armguard"
     license = "MIT"
-    version = "0.1.0"
+    version = "0.2.0"
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)

@@ -204,10 +204,20 @@ def test_dask_executor_on_a_local_cluster(tmp_path):
 @pytest.mark.parametrize("argv,msg", [
     (["simulate", "--scenario", "paper-high", "--guard", "magic"], "--guard"),
     (["simulate", "--scenario", "nowhere"], "unknown scenario"),
+    (["bench", "--guards", "nosuch"], "--guards"),
+    (["simulate", "--scenario", "paper-high", "--via", "fmu", "--guard", "none"], "interval guard FMU"),
+    (["attack", "--elite", "2"], "elite"),
 ])
-def test_cli_names_the_bad_argument(capsys, argv, msg):
+def test_cli_names_the_bad_argument_in_one_line(capsys, argv, msg):
     assert cli(argv) == 2
-    assert msg in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert msg in err and err.count("\n") == 1 and "Traceback" not in err
+
+
+def test_cli_version(capsys):
+    with pytest.raises(SystemExit) as e:
+        cli(["--version"])
+    assert e.value.code == 0 and capsys.readouterr().out.startswith("armguard ")
 
 
 @pytest.mark.parametrize("argv,msg", [
@@ -216,6 +226,7 @@ def test_cli_names_the_bad_argument(capsys, argv, msg):
     (["bench", "--executor", "dask"], "--scheduler"),
     (["bench", "--random", "0"], "--random"),
     (["demo", "--jobs", "x"], "--jobs"),
+    (["attack", "--population", "0"], "--population"),
 ])
 def test_cli_rejects_bad_values_before_running(capsys, argv, msg):
     with pytest.raises(SystemExit) as e:
