@@ -298,7 +298,12 @@ ASSUMPTIONS = """\
 - The cvxpy QP (`qp`, ~3.4 ms per step) runs at each scenario's first control period only;
   `qp-direct` (the same QP through OSQP) covers the δt sweeps and the weight sweep.
 - `sampled` is the guard with the interval enclosure replaced by sampling (3 points of each
-  velocity box, N = 5 points of each stopping path); its violations do not change with N.
+  velocity box, N = 5 points of each stopping path) and accepting on that alone, as the paper
+  does, without the guard's backup-plan check; its violations do not change with N.
+- The interval guard accepts an action only when its braking plan from the next state comes to
+  rest inside the limits (docs/design.md §4), and by default certifies each torque both applied
+  at once and one step late (§5); the library scenarios run Gauss–Seidel, the safety sweeps
+  below both orderings.
 """
 
 
@@ -354,6 +359,32 @@ def build_report(out: Path = Path("reports"), valid_zone: bool = True) -> list[P
         for k, v in fmu.items():
             md.append(f"- {k}: {v}")
             h.append(f"<li>{html.escape(k)}: {html.escape(str(v))}</li>")
+        h.append("</ul>")
+        md.append("")
+    safety = json.loads((out / "safety.json").read_text()) if (out / "safety.json").exists() else []
+    if safety:
+        md += ["## Safety sweeps and attack (interval guard, default parameters)", "",
+               "Written by `benchmarks/safety.py`. A violation here would be a bug to fix, not a "
+               "number to report: the guard is meant to have none.", ""]
+        h += ["<h2>Safety sweeps and attack (interval guard, default parameters)</h2>",
+              "<p>Written by <code>benchmarks/safety.py</code>.</p><ul>"]
+        for e in safety:
+            if e["kind"] == "sweep":
+                per = "; ".join(f"{k}: {v['n']} runs, {v['violations']} violations, "
+                                f"min clearance {v['min_clearance_rad']:.2e} rad"
+                                for k, v in e["per_dt"].items())
+                line = (f"`{e['label']}` ({', '.join(e['masters'])}): {e['n']} scenarios, "
+                        f"{e['violations']} violations, {e['fallback_steps']} fallback steps, "
+                        f"smallest clearance {e['min_clearance_rad']:.2e} rad, slowest step "
+                        f"{e['step_us_max'] / 1e3:.1f} ms. Per δt: {per}.")
+            else:
+                line = (f"`{e['label']}`: {e['tried']} scenarios ({e['t_end_s']:g} s each) in "
+                        f"{e['wall_s']:.0f} s, {e['violations']} violations, {e['fallback_steps']} "
+                        f"fallback steps, smallest clearance {e['min_clearance_rad']:.2e} rad "
+                        f"(worst: {e['worst']['description']}, δt = {e['worst']['dt'] * 1e3:g} ms); "
+                        f"worst scenarios in `{Path(e['scenarios_file']).name}`.")
+            md.append(f"- {line}")
+            h.append(f"<li>{html.escape(line)}</li>")
         h.append("</ul>")
         md.append("")
     md += ["## Every scenario at its first control period", ""]

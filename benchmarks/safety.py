@@ -1,0 +1,115 @@
+"""Safety benchmark: large randomized sweeps and the long attack, summarized for the report.
+
+    python benchmarks/safety.py sweep --n 2000 --seed 11 --master gauss-seidel
+    python benchmarks/safety.py sweep --n 2000 --seed 12 --master jacobi
+    python benchmarks/safety.py attack --random 96 --rounds 6 --population 32 --seed 1
+    python benchmarks/safety.py summarize DIR --label "..."   (an existing bench --random run)
+
+Each command adds an entry to ``reports/safety.json`` (``--out``), which ``armguard report``
+shows in its "Safety sweeps and attack" section. Sweeps run the interval guard with its
+default parameters (unknown master ordering) through ``armguard bench --random``.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+
+def summarize(folder: Path, label: str, wall_s: float | None = None) -> dict:
+    """Counts of a ``bench --random`` folder: per control period, violations, fallback steps,
+    the smallest clearance and the slowest step."""
+    from bench.scenarios import load_scenarios
+
+    recs = [r for r in json.loads((folder / "results.json").read_text()) if r["guard"] == "interval"]
+    lib = load_scenarios(folder / "random_scenarios.toml")
+    masters = sorted({lib[r["scenario"]][0].master for r in recs})
+    per_dt = {}
+    for r in recs:
+        d = per_dt.setdefault(f"{r['dt'] * 1e3:g} ms", {"n": 0, "violations": 0, "fallback_steps": 0,
+                                                       "min_clearance_rad": float("inf")})
+        d["n"] += 1
+        d["violations"] += r["max_violation_rad"] > 0
+        d["fallback_steps"] += r["fallbacks"]
+        d["min_clearance_rad"] = min(d["min_clearance_rad"], r["min_clearance_rad"])
+    return {"kind": "sweep", "label": label, "folder": str(folder), "masters": masters,
+            "n": len(recs), "violations": sum(r["max_violation_rad"] > 0 for r in recs),
+            "max_violation_rad": max(r["max_violation_rad"] for r in recs),
+            "fallback_steps": sum(r["fallbacks"] for r in recs),
+            "runs_with_fallback": sum(r["fallbacks"] > 0 for r in recs),
+            "min_clearance_rad": min(r["min_clearance_rad"] for r in recs),
+            "step_us_p50_median": sorted(r["step_us_p50"] for r in recs)[len(recs) // 2],
+            "step_us_max": max(r["step_us_max"] for r in recs),
+            "per_dt": per_dt, "wall_s": wall_s}
+
+
+def _store(out: Path, entry: dict) -> None:
+    out.parent.mkdir(parents=True, exist_ok=True)
+    data = json.loads(out.read_text()) if out.exists() else []
+    data = [d for d in data if d.get("label") != entry["label"]] + [entry]
+    out.write_text(json.dumps(data, indent=1))
+    print(json.dumps(entry, indent=1))
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--out", default=str(ROOT / "reports" / "safety.json"), help="summary file")
+    sub = p.add_subparsers(dest="cmd", required=True)
+    s = sub.add_parser("sweep", help="run a randomized sweep and summarize it")
+    s.add_argument("--n", type=int, default=2000, help="scenarios")
+    s.add_argument("--seed", type=int, default=11, help="seed")
+    s.add_argument("--master", choices=["gauss-seidel", "jacobi", "both"], default="gauss-seidel")
+    s.add_argument("--jobs", type=int, default=None, help="worker processes")
+    s.add_argument("--dir", default=None, help="bench output folder (default /tmp/armguard_sweep_<seed>)")
+    a = sub.add_parser("attack", help="run the long attack and summarize it")
+    a.add_argument("--random", type=int, default=96)
+    a.add_argument("--rounds", type=int, default=6)
+    a.add_argument("--population", type=int, default=32)
+    a.add_argument("--seed", type=int, default=1)
+    a.add_argument("--t-end", type=float, default=2.0)
+    a.add_argument("--jobs", type=int, default=None)
+    a.add_argument("--scenarios-out", default=str(ROOT / "reports" / "attack_scenarios.toml"))
+    m = sub.add_parser("summarize", help="summarize an existing bench --random folder")
+    m.add_argument("dir")
+    m.add_argument("--label", required=True)
+    args = p.parse_args()
+    out = Path(args.out)
+    if args.cmd == "summarize":
+        _store(out, summarize(Path(args.dir), args.label))
+    elif args.cmd == "sweep":
+        from bench.bench import run_bench
+        from bench.scenarios import write_random_scenarios
+        d = Path(args.dir or f"/tmp/armguard_sweep_{args.seed}")
+        masters = ("gauss-seidel", "jacobi") if args.master == "both" else (args.master,)
+        f = write_random_scenarios(d / "random_scenarios.toml", args.n, args.seed, masters)
+        t0 = time.perf_counter()
+        run_bench(guards=["interval"], jobs=args.jobs, out=d, scenarios_file=str(f))
+        label = f"bench --random {args.n} --seed {args.seed} --master {args.master}"
+        _store(out, summarize(d, label, time.perf_counter() - t0))
+    else:
+        import os
+
+        from bench.attack import attack
+        res = attack(n_random=args.random, rounds=args.rounds, population=args.population,
+                     seed=args.seed, t_end=args.t_end, jobs=args.jobs or os.cpu_count() or 1)
+        path = res.write(Path(args.scenarios_out))
+        w = res.worst[0]
+        _store(out, {"kind": "attack",
+                     "label": f"attack --random {args.random} --rounds {args.rounds} "
+                              f"--population {args.population} --seed {args.seed}",
+                     "tried": len(res.trials), "wall_s": res.wall_s,
+                     "violations": sum(t.clearance_rad < 0 for t in res.trials),
+                     "fallback_steps": sum(t.fallbacks for t in res.trials),
+                     "min_clearance_rad": w.clearance_rad, "worst": w.entry,
+                     "best_per_round": res.best_per_round, "t_end_s": args.t_end,
+                     "scenarios_file": str(path)})
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
