@@ -16,12 +16,18 @@ def _numba_cache_per_source_version() -> None:
     it calls from another module does: a kernel compiled before ``certificate.py`` changed
     would keep the old certificate (seen here: the sampled foil silently ran the interval
     check for an hour of development). A folder per source version rules that out.
+
+    The root is the user's own ``NUMBA_CACHE_DIR`` if set (else ``~/.cache/armguard/numba``);
+    it is remembered in ``ARMGUARD_NUMBA_ROOT`` so that a child process (a Dask worker, an
+    FMU host) that imports ``guard`` again lands in the same folder instead of nesting one.
     """
     h = _hashlib.sha256()
     for p in sorted(_Path(__file__).parent.glob("*.py")):
         h.update(p.name.encode() + p.read_bytes())
-    root = _os.environ.get("NUMBA_CACHE_DIR") or _os.path.join(
-        _os.environ.get("XDG_CACHE_HOME", _os.path.expanduser("~/.cache")), "armguard", "numba")
+    root = (_os.environ.get("ARMGUARD_NUMBA_ROOT") or _os.environ.get("NUMBA_CACHE_DIR")
+            or _os.path.join(_os.environ.get("XDG_CACHE_HOME", _os.path.expanduser("~/.cache")),
+                             "armguard", "numba"))
+    _os.environ["ARMGUARD_NUMBA_ROOT"] = root
     _os.environ["NUMBA_CACHE_DIR"] = _os.path.join(root, h.hexdigest()[:16])
     import numba.core.config as _cfg
     _cfg.reload_config()
@@ -34,4 +40,4 @@ from .params import PAPER_ARM, PAPER_HIGH, PAPER_LOW, ArmParams, GuardParams, Li
 
 __all__ = ["ArmParams", "Limits", "GuardParams", "IntervalGuard", "State", "Reference",
            "Command", "Mode", "PAPER_ARM", "PAPER_HIGH", "PAPER_LOW"]
-__version__ = "0.1.0"
+__version__ = "0.2.0"

@@ -157,3 +157,14 @@ def test_api_hygiene_frozen_records_and_clear_errors():
     import guard
     for n in guard.__all__:
         assert getattr(guard, n).__doc__ or not callable(getattr(guard, n))
+
+
+def test_numba_cache_folder_is_shared_with_child_processes_not_nested():
+    import os
+    import subprocess
+    import sys
+    here = os.environ["NUMBA_CACHE_DIR"]
+    out = subprocess.run([sys.executable, "-c", "import os, guard; print(os.environ['NUMBA_CACHE_DIR'])"],
+                         capture_output=True, text=True, check=True).stdout.strip()
+    assert out == here
+    assert os.path.dirname(here) == os.environ["ARMGUARD_NUMBA_ROOT"]
