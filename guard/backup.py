@@ -26,7 +26,7 @@ from .certificate import (P_CBRAKE, P_DT, P_HSTEPS, P_MGRID, P_MGRID_PLAN, P_NSU
                           P_TMAX1, P_VMAX1, P_VREST)
 from .dynamics import bias, mass_matrix, zoh_step
 
-__all__ = ["pick_accel", "limit_weights", "backup_accel", "backup_torque", "rollout",
+__all__ = ["pick_accel", "limit_weights", "backup_accel", "backup_torque", "holds", "rollout",
            "step_inside", "emergency_torque", "plan_excursion", "fallback_torque"]
 
 
@@ -202,6 +202,33 @@ def step_inside(P, q1, q2, v1, v2, t1, t2, slack=0.0):
 
 
 @njit(cache=True)
+def holds(P, q1, q2):
+    """Can the plan end at rest here? (docs/design.md §4.2)
+
+    From a state with ``|q̇| ≤ v_rest`` β brakes geometrically (ratio ≥ 3/4 per step) as long
+    as the torque it needs fits: then the joints travel at most ``d = 8 v_rest δt`` more. That
+    holds when every joint's torque slack ``τ_max − |G(q)|`` exceeds 0.1 % of ``τ_max`` plus
+    the braking torque ``Σ_j |M_ij| c v_rest/δt`` (×2 for the posture change), the Coriolis
+    torque at ``v_rest`` and the change of ``G`` over ``d`` (``(|g1| + 2|g2|) d``), and the
+    positions have ``d`` to spare beyond the plan margin.
+    """
+    dt = P[P_DT]
+    vr = P[P_VREST]
+    d = 8.0 * vr * dt
+    m11, m12, m22 = mass_matrix(P, q2)
+    g1, g2 = bias(P, q1, q2, 0.0, 0.0)
+    brake = P[P_CBRAKE] * vr / dt
+    cor = 3.0 * abs(P[1]) * vr * vr
+    gch = (abs(P[3]) + 2.0 * abs(P[4])) * d
+    need1 = 1e-3 * P[P_TMAX1] + 2.0 * (abs(m11) + abs(m12)) * brake + cor + gch
+    need2 = 1e-3 * P[P_TMAX1 + 1] + 2.0 * (abs(m12) + abs(m22)) * brake + cor + gch
+    mg = P[P_MGRID_PLAN] + d
+    return (P[P_TMAX1] - abs(g1) >= need1 and P[P_TMAX1 + 1] - abs(g2) >= need2
+            and P[P_QMIN1] + mg <= q1 <= P[P_QMAX1] - mg
+            and P[P_QMIN1 + 2] + mg <= q2 <= P[P_QMAX1 + 2] - mg)
+
+
+@njit(cache=True)
 def rollout(P, q1, q2, v1, v2, lag, p1, p2, slack=0.0):
     """Is the state safe under the braking plan? Returns ``(safe, steps)``.
 
@@ -209,21 +236,20 @@ def rollout(P, q1, q2, v1, v2, lag, p1, p2, slack=0.0):
     Jacobi master whose delay the guard compensates). ``lag = 1``: the master applies every
     torque one step late: first the pending torque ``p``, then ``β(x_{j-1})`` over step j.
     Safe means: every step stays inside (:func:`step_inside`), and the plan reaches rest
-    (``|q̇| ≤ v_rest`` at two consecutive points) within ``P_HSTEPS`` steps, with the
-    holding torque inside the limits. ``slack`` [rad] is added to the margin.
+    (``|q̇| ≤ v_rest``; one step late: at two consecutive points, so that the pending torque
+    is a rest state's) where it provably :func:`holds`, within ``P_HSTEPS`` steps.
+    ``slack`` [rad] is added to the margin.
     """
     dt = P[P_DT]
     nsub = int(P[P_NSUB_PLAN])
     mg = P[P_MGRID_PLAN] + slack
     vrest = P[P_VREST]
     hmax = int(P[P_HSTEPS])
-    rest_prev = abs(v1) <= vrest and abs(v2) <= vrest and lag == 0
+    rest_prev = False
     for j in range(hmax):
         rest = abs(v1) <= vrest and abs(v2) <= vrest
-        if rest and rest_prev:
-            h1, h2 = bias(P, q1, q2, 0.0, 0.0)
-            ok = abs(h1) < P[P_TMAX1] and abs(h2) < P[P_TMAX1 + 1]
-            return ok, j
+        if rest and (lag == 0 or rest_prev) and holds(P, q1, q2):
+            return True, j
         rest_prev = rest
         if lag == 0:
             t1, t2 = backup_torque(P, q1, q2, v1, v2)

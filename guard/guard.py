@@ -75,7 +75,10 @@ class Command:
 
 
 def max_acceleration(arm: ArmParams, limits: Limits, n: int = 73) -> float:
-    """Largest joint acceleration [rad/s²] the torque limits allow, over q2 and |q̇| ≤ v_max."""
+    """Largest joint acceleration [rad/s²] the torque limits allow, over q2 and |q̇| ≤ v_max.
+
+    Sampled at ``n`` postures, then ×1.1: M⁻¹ varies slowly with q2 (within a few per cent
+    between neighbouring samples of 5°), so the factor covers what sampling misses."""
     m = arm.model_vector()
     tmax = np.array(limits.tau_max)
     vmax = np.array(limits.v_max)
@@ -85,7 +88,7 @@ def max_acceleration(arm: ArmParams, limits: Limits, n: int = 73) -> float:
         cor = m[1] * abs(math.sin(q2)) * np.array([3 * vmax[0] * vmax[1] + vmax[1] ** 2, vmax[0] ** 2])
         grav = np.array([abs(m[3]) + abs(m[4]), abs(m[4])])
         best = max(best, float(np.max(Mi @ (tmax + cor + grav))))
-    return best
+    return 1.1 * best
 
 
 def default_margins(arm: ArmParams, limits: Limits, dt: float) -> tuple[float, float]:
@@ -314,7 +317,7 @@ class IntervalGuard:
     #: prediction to within this fraction of the gap between the two predictions, and miss
     #: the other's by at least half the gap; the gap must exceed ``_ID_GAP`` [rad, rad/s].
     _ID_MATCH = 1e-3
-    _ID_GAP = 1e-7
+    _ID_GAP = 1e-9
 
     def _identify(self, q1, q2, v1, v2) -> None:
         """Lock the timing (0 at once, 2 one step late) once the measurement tells them apart.

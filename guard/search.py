@@ -485,6 +485,8 @@ def _coordinate_push(P, q1, q2, dq1, dq2, m11, m12, m22, h1, h2, t1, t2, ga1, ga
     tm1 = P[P_TMAX1]
     tm2 = P[P_TMAX1 + 1]
     a1, a2 = solve2(m11, m12, m22, t1 - h1, t2 - h2)
+    # the output is always a torque that was itself accepted (never re-derived from a1, a2)
+    b1t, b2t = t1, t2
     for i in range(2):
         cur = a1 if i == 0 else a2
         goal = ga1 if i == 0 else ga2
@@ -502,6 +504,7 @@ def _coordinate_push(P, q1, q2, dq1, dq2, m11, m12, m22, h1, h2, t1, t2, ga1, ga
             boxes += 1
             if ok and accept(P, q1, q2, dq1, dq2, u1, u2, xj, bj, timing):
                 lo = c
+                b1t, b2t = u1, u2
                 if it == 0:
                     break
             else:
@@ -510,7 +513,8 @@ def _coordinate_push(P, q1, q2, dq1, dq2, m11, m12, m22, h1, h2, t1, t2, ga1, ga
             a1 = lo
         else:
             a2 = lo
-    return m11 * a1 + m12 * a2 + h1, m12 * a1 + m22 * a2 + h2, boxes
+        a1, a2 = solve2(m11, m12, m22, b1t - h1, b2t - h2)
+    return b1t, b2t, boxes
 
 
 @njit(cache=True)

@@ -233,3 +233,24 @@ def test_no_certificate_start_overshoot_is_bounded_and_beats_proportional_brakin
         assert ours < prop
         assert bound > 0
         assert ours <= held and ours <= 1.6 * bound, (ours, held, prop, bound)
+
+
+def test_plan_ends_at_rest_only_where_holding_is_proven():
+    """A state at rest where gravity needs (almost) all of τ1_max is not a safe end: the
+    arm would drift into postures it cannot hold (found by review: such a start, called
+    safe by a bare |q̇| test, ended 0.65 rad past a limit)."""
+    from guard.backup import holds
+    arm = ArmParams.rods(1.0, 2.0, 0.3, 0.3, g=9.81)
+    lim = Limits((0.5, -1.5), (1.2, 1.5), (3.0, 3.0), (8.0, 2.4))
+    dt = 5e-3
+    P = param_vector(arm, lim, dt)
+    lo, hi = 0.0, 1.2          # q1 where the gravity torque on joint 1 is exactly 8 N·m
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if bias(P, mid, 0.0, 0.0, 0.0)[0] > 8.0 else (lo, mid)
+    x = (hi + 1e-9, 0.0, -0.9e-6, 0.0)
+    assert not holds(P, x[0], x[1])
+    assert not rollout(P, *x, 0, 0.0, 0.0)[0]
+    assert not rollout(P, *x, 1, 0.0, 0.0)[0]
+    assert holds(P, 1.1, 0.0)           # a comfortable posture: 8 N·m hold it with room
+    assert rollout(P, 1.1, 0.0, 0.0, 0.0, 0, 0.0, 0.0)[0]
