@@ -469,7 +469,8 @@ def guard_kernel(P, q1, q2, dq1, dq2, tn1, tn2, qn1, qn2, pu1, pu2, timing):
                 have = True
                 bt1, bt2, bw1, bw2, bobj = t1, t2, c1, c2, obj
     if have:
-        return bt1, bt2, MODE_RESCHEDULED, boxes, bw1, bw2
+        # within the limits by construction; the clip only removes a last-ulp rounding
+        return _clip(bt1, -tm1, tm1), _clip(bt2, -tm2, tm2), MODE_RESCHEDULED, boxes, bw1, bw2
 
     # Fallback (mode 2): no torque is certified; the least overshoot the plans predict.
     t1, t2 = fallback_torque(P, q1, q2, dq1, dq2)
