@@ -158,6 +158,13 @@ def test_fmu_default_parameters_are_safe_under_a_jacobi_master(fmu_dir, name, dt
     assert m.max_violation_rad == 0.0 and m.fallbacks == 0
 
 
+def test_readme_variable_tables_match_the_built_fmus(fmu_dir):
+    from fmu_src.vartable import variable_table
+    readme = (ROOT / "README.md").read_text()
+    for name in ("ArmGuard", "TwoLinkArm"):
+        assert variable_table(fmu_dir / f"{name}.fmu") in readme, f"README table of {name} is stale"
+
+
 def _c_host(tmp_path):
     cc = shutil.which("cc") or shutil.which("gcc")
     cfg = Path(sysconfig.get_config_var("BINDIR") or "") / "python3-config"
