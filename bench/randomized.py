@@ -51,7 +51,8 @@ def entry_from_unit(x, t_end: float = 3.0, masters=("gauss-seidel",), dts=DTS) -
     multisine, ramp into a limit, the paper's ramp-in/ramp-out, or steps to targets up to
     0.6 rad beyond the limits; δt from ``dts``; master from ``masters``. The arm starts on
     the reference when that start is inside the limits, below ``v_max`` and
-    :func:`stoppable`, else at rest inside the limits.
+    :func:`stoppable`, else at rest inside the limits where braking stops the arm under the
+    scenario's master (a Jacobi master's first step holds zero torque).
     """
     x = np.clip(np.asarray(x, float), 0.0, 1.0 - 1e-12)
     d = dict(zip(DIMS, x))
@@ -69,7 +70,6 @@ def entry_from_unit(x, t_end: float = 3.0, masters=("gauss-seidel",), dts=DTS) -
     m11_max = mv[0] + 2 * abs(mv[1])
     grav = (abs(mv[3]) + abs(mv[4]), abs(mv[4]))
     tau = (_r(acc[0] * m11_max + 1.5 * grav[0], 4), _r(acc[1] * mv[2] + 1.5 * grav[1], 4))
-    Limits(qmin, qmax, vmax, tau)  # validates the draw
     dt = dts[min(int(d["dt"] * len(dts)), len(dts) - 1)]
     master = masters[min(int(d["master"] * len(masters)), len(masters) - 1)]
     prof = PROFILE_NAMES[min(int(d["profile"] * len(PROFILE_NAMES)), len(PROFILE_NAMES) - 1)]
@@ -118,7 +118,18 @@ def entry_from_unit(x, t_end: float = 3.0, masters=("gauss-seidel",), dts=DTS) -
     if on_ref:
         q0, dq0 = [float(v) for v in r0[0]], [float(v) for v in r0[1]]
     else:
-        q0 = [_lerp(d[f"q0_{i + 1}"], qmin[i] + 0.01, qmax[i] - 0.01) for i in range(2)]
+        # At rest. Under a Jacobi master the plant holds its start torque (0) over the first
+        # step, which no guard controls: a vertical arm at 20 ms can fall too far in it. Such
+        # a start is infeasible for any guard, so another rest posture is drawn (seeded by x).
+        lim = Limits(qmin, qmax, vmax, tau)
+        lag = 1 if master == "jacobi" else 0
+        u = [d["q0_1"], d["q0_2"]]
+        rng = np.random.default_rng(int(d["q0_1"] * 1e9) + int(d["q0_2"] * 1e6))
+        for _ in range(50):
+            q0 = [_lerp(u[i], qmin[i] + 0.01, qmax[i] - 0.01) for i in range(2)]
+            if stoppable(arm, lim, dt, q0, (0.0, 0.0), lags=(lag,)):
+                break
+            u = list(rng.random(2))
         dq0 = [0.0, 0.0]
     return {"description": f"randomized: {prof}, g = {g:g}, {master}",
             "arm": {k: getattr(arm, k) for k in ("m1", "m2", "l1", "l2", "lc1", "lc2", "I1", "I2", "g")},
@@ -128,17 +139,16 @@ def entry_from_unit(x, t_end: float = 3.0, masters=("gauss-seidel",), dts=DTS) -
             "dq0": [_r(v, 12) for v in dq0], "master": master}
 
 
-def stoppable(arm, limits, dt, q, dq) -> bool:
+def stoppable(arm, limits, dt, q, dq, lags=(0, 1)) -> bool:
     """Does a stop inside the limits exist from ``(q, dq)``? Witnessed by braking: the
-    braking policy of :mod:`guard.backup` applied at once and one step late (zero torque
-    first, as a Jacobi master starts) both come to rest inside. A moving start that fails
-    is replaced by a start at rest: from there a stop exists trivially."""
+    braking policy of :mod:`guard.backup` applied at once (lag 0) and/or one step late
+    (lag 1: zero torque first, as a Jacobi master starts) comes to rest inside. A moving
+    start that fails is replaced by a start at rest."""
     from guard.backup import rollout
     from guard.guard import param_vector
     P = param_vector(arm, limits, dt)
     q1, q2, v1, v2 = float(q[0]), float(q[1]), float(dq[0]), float(dq[1])
-    return bool(rollout(P, q1, q2, v1, v2, 0, 0.0, 0.0)[0]
-                and rollout(P, q1, q2, v1, v2, 1, 0.0, 0.0)[0])
+    return all(bool(rollout(P, q1, q2, v1, v2, lag, 0.0, 0.0)[0]) for lag in lags)
 
 
 def random_entries(n: int, seed: int = 0, **kw) -> dict[str, dict]:
