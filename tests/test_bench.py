@@ -95,6 +95,10 @@ def test_randomized_scenarios_are_data_seeded_feasible_and_cover_the_space(tmp_p
         # a stop inside the limits exists from the start (witnessed by braking)
         P = param_vector(sc.arm, lim, sc.dt)
         assert rollout(P, *sc.q0, *sc.dq0, 0, 0.0, 0.0)[0]
+    for sc in (v[0] for v in c.values() if v[0].master == "jacobi"):
+        # ... also when the master holds the plant's start torque (0) over the first step
+        P = param_vector(sc.arm, sc.limits, sc.dt)
+        assert rollout(P, *sc.q0, *sc.dq0, 1, 0.0, 0.0)[0]
     assert any(np.any((np.array([s.reference(t)[0] for t in np.arange(0, 3, 0.05)]) > s.limits.q_max)
                       | (np.array([s.reference(t)[0] for t in np.arange(0, 3, 0.05)]) < s.limits.q_min))
                for s in scs), "some leave the workspace"
