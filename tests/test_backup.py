@@ -46,17 +46,13 @@ def test_L1_L2_backup_torque_within_limits_and_braking(arm, lim, dt):
         t = np.array(backup_torque(P, q1, q2, v1, v2))
         assert np.all(np.abs(t) <= np.array(lim.tau_max)), (q1, q2, v1, v2, t)
         a = np.array(backup_accel(P, q1, q2, v1, v2))
-        m11, m12, m22 = mass_matrix(P, q2)
         h = np.array(bias(P, q1, q2, v1, v2))
-        hold = np.linalg.solve([[m11, m12], [m12, m22]], -h)
-        tau_hold = h + np.array([[m11, m12], [m12, m22]]) @ np.zeros(2)
-        if np.all(np.abs(tau_hold) <= np.array(lim.tau_max)):
-            # a = 0 is realizable, so A ∩ B is not empty: the result must lie in B
+        if np.all(np.abs(h) <= np.array(lim.tau_max)):
+            # a = 0 (torque h) is realizable, so A ∩ B is not empty: the result lies in B
             braking_possible += 1
             for i, vi in enumerate((v1, v2)):
                 lo, hi = sorted((0.0, -0.25 * vi / dt))
                 assert lo - 1e-9 * (1 + abs(lo)) <= a[i] <= hi + 1e-9 * (1 + abs(hi)), (i, a, vi)
-        del hold
     assert braking_possible > 100
 
 
