@@ -10,12 +10,11 @@ L4  grid margin: between the integration grid's points a joint goes at most a_ma
 L5  closed loop: every torque the guard applies is certified (no mode 2) and the plant stays
     inside, on randomized scenarios under both master orderings with default parameters.
 """
-import math
 
 import numpy as np
 import pytest
 
-from guard import PAPER_ARM, PAPER_HIGH, PAPER_LOW, GuardParams, IntervalGuard, Limits
+from guard import PAPER_ARM, PAPER_HIGH, PAPER_LOW, Limits
 from guard import certificate as C
 from guard.backup import backup_accel, backup_torque, fallback_torque, pick_accel, rollout
 from guard.dynamics import bias, mass_matrix, zoh_step
