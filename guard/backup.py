@@ -21,8 +21,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .certificate import (P_CBRAKE, P_DT, P_HSTEPS, P_MGRID, P_MGRID_PLAN, P_NSUB,
-                          P_NSUB_PLAN, P_QMAX1, P_QMIN1,
+from .certificate import (P_CBRAKE, P_DT, P_HSTEPS, P_MGRID, P_NSUB, P_QMAX1, P_QMIN1,
                           P_TMAX1, P_VMAX1, P_VREST)
 from .dynamics import bias, mass_matrix, zoh_step
 
@@ -222,7 +221,7 @@ def holds(P, q1, q2):
     gch = (abs(P[3]) + 2.0 * abs(P[4])) * d
     need1 = 1e-3 * P[P_TMAX1] + 2.0 * (abs(m11) + abs(m12)) * brake + cor + gch
     need2 = 1e-3 * P[P_TMAX1 + 1] + 2.0 * (abs(m12) + abs(m22)) * brake + cor + gch
-    mg = P[P_MGRID_PLAN] + d
+    mg = P[P_MGRID] + d
     return (P[P_TMAX1] - abs(g1) >= need1 and P[P_TMAX1 + 1] - abs(g2) >= need2
             and P[P_QMIN1] + mg <= q1 <= P[P_QMAX1] - mg
             and P[P_QMIN1 + 2] + mg <= q2 <= P[P_QMAX1 + 2] - mg)
@@ -241,8 +240,8 @@ def rollout(P, q1, q2, v1, v2, lag, p1, p2, slack=0.0):
     ``slack`` [rad] is added to the margin.
     """
     dt = P[P_DT]
-    nsub = int(P[P_NSUB_PLAN])
-    mg = P[P_MGRID_PLAN] + slack
+    nsub = int(P[P_NSUB])
+    mg = P[P_MGRID] + slack
     vrest = P[P_VREST]
     hmax = int(P[P_HSTEPS])
     rest_prev = False

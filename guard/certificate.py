@@ -46,13 +46,10 @@ P_LSITER = 30
 # 1: accept an action only when the backup plan from its next state is safe (the guard);
 # 0: accept on the stopping-path certificate of the next state alone (the paper, the foil).
 P_ROLLOUT = 31
-# The rollout integrates the plan with coarser sub-steps than the one-step check (a plan is
-# long, the step is short): sub-steps per control period and their grid margin [rad].
-P_NSUB_PLAN, P_MGRID_PLAN = 32, 33
 # Extra margin [rad] a new action must clear beyond what the backup plan's own next torque
 # needs (robustness of the chain to the plant's integration differing from the guard's).
-P_MSLACK = 34
-P_SIZE = 35
+P_MSLACK = 32
+P_SIZE = 33
 
 CERTIFIED, UNDECIDED, INFEASIBLE = 1, 0, -1
 

@@ -159,11 +159,8 @@ def param_vector(arm: ArmParams, limits: Limits, dt: float, kp: float = 400.0,
     h = dt / nsub
     a_max = max_acceleration(arm, limits)
     P[C.P_MGRID] = margin + a_max * h * h / 8.0
-    # The plan: sub-steps of at most 1 ms (RK4's error over one is ~1e-12 rad here, far
-    # below the hard margin), and the same turnaround margin for them.
-    P[C.P_NSUB_PLAN] = nsub
-    hp = dt / P[C.P_NSUB_PLAN]
-    P[C.P_MGRID_PLAN] = margin + a_max * hp * hp / 8.0
+    # The backup plan is integrated on this same grid: a coarser one broke the tail argument
+    # (docs/design.md §10).
     P[C.P_CBRAKE] = 0.25
     P[C.P_VREST] = 1e-6
     P[C.P_HSTEPS] = min(20000, math.ceil(10.0 / dt))

@@ -31,7 +31,7 @@ from numba import njit
 
 from .backup import accel_scales, backup_torque, fallback_torque, limit_weights, pick_accel, rollout, step_inside
 from .certificate import (P_BUDGET, P_DT, P_EPS, P_KP, P_KV, P_MHARD, P_MSTOP, P_NSUB,
-                          P_LSITER, P_MGRID_PLAN, P_MSLACK, P_OBJ, P_QMAX1, P_QMIN1, P_REFINE, P_ROLLOUT,
+                          P_LSITER, P_MGRID, P_MSLACK, P_OBJ, P_QMAX1, P_QMIN1, P_REFINE, P_ROLLOUT,
                           P_TMAX1,
                           P_VMAX1, certify_state)
 from .dynamics import bias, mass_matrix, solve2, zoh_step
@@ -366,7 +366,7 @@ def guard_kernel(P, q1, q2, dq1, dq2, tn1, tn2, qn1, qn2, pu1, pu2, timing):
     if P[P_ROLLOUT] != 0.0:
         # aim a little inside the margin a new action must clear, so that a joint resting
         # at it is drawn back in rather than held on the boundary
-        ms = max(ms, P[P_MGRID_PLAN] + 4.0 * P[P_MSLACK])
+        ms = max(ms, P[P_MGRID] + 4.0 * P[P_MSLACK])
     e_up1 = P[P_QMAX1] - ms - q1
     e_dn1 = q1 - P[P_QMIN1] - ms
     e_up2 = P[P_QMAX1 + 2] - ms - q2
