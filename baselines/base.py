@@ -7,7 +7,8 @@ import numpy as np
 
 from guard.dynamics import TwoLinkArm, posture_grid
 from guard.guard import Command, Mode, Reference, State, param_vector, safe_torque, validate_inputs
-from guard.params import ArmParams, Limits
+from guard.layout import P_G1, P_G2
+from guard.params import ArmParams, GuardParams, Limits
 from guard.backup import backup_torque
 from guard.search import computed_torque
 
@@ -46,7 +47,7 @@ def conservative_deceleration(arm: ArmParams, limits: Limits, n: int = 73) -> np
     """
     m = arm.model_vector()
     tmax = np.array(limits.tau_max)
-    grav = np.array([abs(m[3]) + abs(m[4]), abs(m[4])])
+    grav = np.array([abs(m[P_G1]) + abs(m[P_G2]), abs(m[P_G2])])
     a = np.inf
     for _, M in posture_grid(m, n):
         a = min(a, float(np.min((tmax - grav) / np.abs(M).sum(axis=1))))
@@ -74,7 +75,7 @@ class Baseline:
         self.arm = arm
         self.limits = limits
         self.dt = float(dt)
-        self.P = param_vector(arm, limits, self.dt, kp=kp, kv=kv)
+        self.P = param_vector(arm, limits, self.dt, GuardParams(kp=kp, kv=kv))
         self.model = TwoLinkArm(arm)
         self.tau_max = np.array(limits.tau_max)
 

@@ -8,7 +8,7 @@ shared parameter vector.
 """
 from __future__ import annotations
 
-from guard.certificate import P_ROLLOUT, P_SAMPLES
+from guard.layout import P_ROLLOUT, P_SAMPLES
 from guard.guard import IntervalGuard
 from guard.params import GuardParams
 

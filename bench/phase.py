@@ -6,7 +6,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from guard.certificate import P_SAMPLES, certify_state, sampled_point
+from guard.certificate import certify_state, sampled_point
+from guard.layout import P_SAMPLES
 from guard.dynamics import TwoLinkArm
 from guard.guard import IntervalGuard
 from guard.oracle import dense_path_torque

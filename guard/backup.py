@@ -21,9 +21,9 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .certificate import (P_CBRAKE, P_DT, P_HSTEPS, P_MGRID, P_NSUB, P_QMAX1, P_QMIN1,
-                          P_TMAX1, P_VMAX1, P_VREST)
 from .dynamics import bias, mass_matrix, zoh_step
+from .layout import (P_B, P_CBRAKE, P_DT, P_G1, P_G2, P_HSTEPS, P_MGRID, P_NSUB, P_QMAX, P_QMAX1,
+                     P_QMAX2, P_QMIN, P_QMIN1, P_QMIN2, P_TMAX1, P_TMAX2, P_VMAX1, P_VMAX2, P_VREST)
 
 __all__ = ["pick_accel", "limit_weights", "backup_accel", "backup_torque", "holds", "rollout",
            "step_inside", "emergency_torque", "plan_excursion", "fallback_torque"]
@@ -120,7 +120,7 @@ def limit_weights(P, q1, q2, v1, v2, scale1, scale2):
         q = q1 if i == 0 else q2
         v = v1 if i == 0 else v2
         up_bad = v > vrest or (abs(v) <= vrest and
-                               P[P_QMAX1 + 2 * i] - q < q - P[P_QMIN1 + 2 * i])
+                               P[P_QMAX[i]] - q < q - P[P_QMIN[i]])
         if up_bad:
             whi[i] = 1e3
         else:
@@ -149,25 +149,40 @@ def backup_accel(P, q1, q2, v1, v2):
     realizable one nearest ``B``, weighted ×1000 against pushing a joint toward a limit
     (:func:`pick_accel`, :func:`limit_weights`).
     """
-    dt = P[P_DT]
-    c = P[P_CBRAKE]
+    tgt = _braking_target(P, v1, v2)
+    blo = np.minimum(tgt, 0.0)
+    bhi = np.maximum(tgt, 0.0)
+    m11, m12, m22 = mass_matrix(P, q2)
+    s1, s2 = accel_scales(m11, m12, m22, P[P_TMAX1], P[P_TMAX2])
+    wlo, whi = limit_weights(P, q1, q2, v1, v2, s1, s2)
+    return _realizable(P, q1, q2, v1, v2, blo, bhi, wlo, whi, tgt)
+
+
+@njit(cache=True, inline="always")
+def _braking_target(P, v1, v2):
+    """Each joint's target deceleration ``a*_i = −c v_i/δt`` [rad/s²]."""
+    tgt = np.empty(2)
+    tgt[0] = -P[P_CBRAKE] * v1 / P[P_DT]
+    tgt[1] = -P[P_CBRAKE] * v2 / P[P_DT]
+    return tgt
+
+
+@njit(cache=True, inline="always")
+def _realizable(P, q1, q2, v1, v2, blo, bhi, wlo, whi, tgt):
+    """:func:`pick_accel` at state ``(q, v)`` under the torque limits."""
     m11, m12, m22 = mass_matrix(P, q2)
     h1, h2 = bias(P, q1, q2, v1, v2)
-    tm1 = P[P_TMAX1]
-    tm2 = P[P_TMAX1 + 1]
-    blo = np.zeros(2)
-    bhi = np.zeros(2)
-    tgt = np.empty(2)
-    tgt[0] = -c * v1 / dt
-    tgt[1] = -c * v2 / dt
-    for i in range(2):
-        if tgt[i] < 0.0:
-            blo[i] = tgt[i]
-        else:
-            bhi[i] = tgt[i]
-    s1, s2 = accel_scales(m11, m12, m22, tm1, tm2)
-    wlo, whi = limit_weights(P, q1, q2, v1, v2, s1, s2)
-    return pick_accel(m11, m12, m22, h1, h2, tm1, tm2, blo, bhi, wlo, whi, tgt)
+    return pick_accel(m11, m12, m22, h1, h2, P[P_TMAX1], P[P_TMAX2], blo, bhi, wlo, whi, tgt)
+
+
+@njit(cache=True, inline="always")
+def _torque_of(P, q1, q2, v1, v2, a1, a2):
+    """Torque [N·m] realizing accelerations ``a`` at ``(q, v)``, clipped against rounding
+    (``a`` is realizable by construction)."""
+    m11, m12, m22 = mass_matrix(P, q2)
+    h1, h2 = bias(P, q1, q2, v1, v2)
+    return (min(max(m11 * a1 + m12 * a2 + h1, -P[P_TMAX1]), P[P_TMAX1]),
+            min(max(m12 * a1 + m22 * a2 + h2, -P[P_TMAX2]), P[P_TMAX2]))
 
 
 @njit(cache=True)
@@ -175,11 +190,7 @@ def backup_torque(P, q1, q2, v1, v2):
     """Torque [N·m] of the braking policy ``β`` (within the limits by construction, clipped
     against rounding)."""
     a1, a2 = backup_accel(P, q1, q2, v1, v2)
-    m11, m12, m22 = mass_matrix(P, q2)
-    h1, h2 = bias(P, q1, q2, v1, v2)
-    t1 = min(max(m11 * a1 + m12 * a2 + h1, -P[P_TMAX1]), P[P_TMAX1])
-    t2 = min(max(m12 * a1 + m22 * a2 + h2, -P[P_TMAX1 + 1]), P[P_TMAX1 + 1])
-    return t1, t2
+    return _torque_of(P, q1, q2, v1, v2, a1, a2)
 
 
 @njit(cache=True, inline="always")
@@ -188,8 +199,8 @@ def _inside(P, z, mg):
     margin ``mg``, and the end speeds within ``v_max``."""
     n1, n2, w1, w2, lo1, hi1, lo2, hi2 = z
     return (lo1 >= P[P_QMIN1] + mg and hi1 <= P[P_QMAX1] - mg
-            and lo2 >= P[P_QMIN1 + 2] + mg and hi2 <= P[P_QMAX1 + 2] - mg
-            and abs(w1) <= P[P_VMAX1] and abs(w2) <= P[P_VMAX1 + 1])
+            and lo2 >= P[P_QMIN2] + mg and hi2 <= P[P_QMAX2] - mg
+            and abs(w1) <= P[P_VMAX1] and abs(w2) <= P[P_VMAX2])
 
 
 @njit(cache=True)
@@ -197,7 +208,8 @@ def step_inside(P, q1, q2, v1, v2, t1, t2, slack=0.0):
     """Integrate one held-torque step; returns ``(inside, n1, n2, w1, w2)``; ``slack`` [rad]
     is added to the margin."""
     z = zoh_step(P, q1, q2, v1, v2, t1, t2, P[P_DT], int(P[P_NSUB]))
-    return _inside(P, z, P[P_MGRID] + slack), z[0], z[1], z[2], z[3]
+    n1, n2, w1, w2 = z[:4]
+    return _inside(P, z, P[P_MGRID] + slack), n1, n2, w1, w2
 
 
 @njit(cache=True)
@@ -217,14 +229,14 @@ def holds(P, q1, q2):
     m11, m12, m22 = mass_matrix(P, q2)
     g1, g2 = bias(P, q1, q2, 0.0, 0.0)
     brake = P[P_CBRAKE] * vr / dt
-    cor = 3.0 * abs(P[1]) * vr * vr
-    gch = (abs(P[3]) + 2.0 * abs(P[4])) * d
+    cor = 3.0 * abs(P[P_B]) * vr * vr
+    gch = (abs(P[P_G1]) + 2.0 * abs(P[P_G2])) * d
     need1 = 1e-3 * P[P_TMAX1] + 2.0 * (abs(m11) + abs(m12)) * brake + cor + gch
-    need2 = 1e-3 * P[P_TMAX1 + 1] + 2.0 * (abs(m12) + abs(m22)) * brake + cor + gch
+    need2 = 1e-3 * P[P_TMAX2] + 2.0 * (abs(m12) + abs(m22)) * brake + cor + gch
     mg = P[P_MGRID] + d
-    return (P[P_TMAX1] - abs(g1) >= need1 and P[P_TMAX1 + 1] - abs(g2) >= need2
+    return (P[P_TMAX1] - abs(g1) >= need1 and P[P_TMAX2] - abs(g2) >= need2
             and P[P_QMIN1] + mg <= q1 <= P[P_QMAX1] - mg
-            and P[P_QMIN1 + 2] + mg <= q2 <= P[P_QMAX1 + 2] - mg)
+            and P[P_QMIN2] + mg <= q2 <= P[P_QMAX2] - mg)
 
 
 @njit(cache=True)
@@ -258,7 +270,7 @@ def rollout(P, q1, q2, v1, v2, lag, p1, p2, slack=0.0):
         z = zoh_step(P, q1, q2, v1, v2, t1, t2, dt, nsub)
         if not _inside(P, z, mg):
             return False, j + 1
-        q1, q2, v1, v2 = z[0], z[1], z[2], z[3]
+        q1, q2, v1, v2 = z[:4]
     return False, hmax
 
 
@@ -269,27 +281,14 @@ def emergency_torque(P, q1, q2, v1, v2, i):
     For a state with no safe plan (a joint too fast for its limit): the coupling makes the
     other joint absorb whatever joint ``i``'s hardest braking requires, instead of being held
     (which, when its torque limit is weak, throttles joint ``i``'s braking)."""
-    dt = P[P_DT]
-    c = P[P_CBRAKE]
-    m11, m12, m22 = mass_matrix(P, q2)
-    h1, h2 = bias(P, q1, q2, v1, v2)
-    tm1 = P[P_TMAX1]
-    tm2 = P[P_TMAX1 + 1]
-    blo = np.empty(2)
-    bhi = np.empty(2)
-    tgt = np.zeros(2)
-    blo[:] = -np.inf
-    bhi[:] = np.inf
-    v = v1 if i == 0 else v2
-    tgt[i] = -c * v / dt
+    tgt = _braking_target(P, v1, v2)
+    tgt[1 - i] = 0.0
+    blo = np.full(2, -np.inf)
+    bhi = np.full(2, np.inf)
     blo[i] = min(tgt[i], 0.0)
     bhi[i] = max(tgt[i], 0.0)
-    wlo = np.ones(2)
-    whi = np.ones(2)
-    a1, a2 = pick_accel(m11, m12, m22, h1, h2, tm1, tm2, blo, bhi, wlo, whi, tgt)
-    t1 = min(max(m11 * a1 + m12 * a2 + h1, -tm1), tm1)
-    t2 = min(max(m12 * a1 + m22 * a2 + h2, -tm2), tm2)
-    return t1, t2
+    a1, a2 = _realizable(P, q1, q2, v1, v2, blo, bhi, np.ones(2), np.ones(2), tgt)
+    return _torque_of(P, q1, q2, v1, v2, a1, a2)
 
 
 @njit(cache=True)
@@ -303,10 +302,9 @@ def plan_excursion(P, q1, q2, v1, v2, t1, t2):
     for j in range(int(P[P_HSTEPS])):
         if j > 0:
             t1, t2 = backup_torque(P, q1, q2, v1, v2)
-        z = zoh_step(P, q1, q2, v1, v2, t1, t2, dt, nsub)
-        worst = max(worst, z[5] - P[P_QMAX1], z[7] - P[P_QMAX1 + 2],
-                    P[P_QMIN1] - z[4], P[P_QMIN1 + 2] - z[6])
-        q1, q2, v1, v2 = z[0], z[1], z[2], z[3]
+        q1, q2, v1, v2, lo1, hi1, lo2, hi2 = zoh_step(P, q1, q2, v1, v2, t1, t2, dt, nsub)
+        worst = max(worst, hi1 - P[P_QMAX1], hi2 - P[P_QMAX2],
+                    P[P_QMIN1] - lo1, P[P_QMIN2] - lo2)
         if abs(v1) <= vrest and abs(v2) <= vrest:
             break
     return worst

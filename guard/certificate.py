@@ -1,4 +1,4 @@
-"""The stopping-path certificate F (paper eq 22–24, 34–40; DESIGN §2.3, §3).
+"""The stopping-path certificate F (paper eq 22–24, 34–40; docs/design.md §2–3).
 
 From a next state ``(q', v')`` each joint stops toward the limit it moves to along the
 critically damped ray of the phase plane: with ``e`` the distance to the stopping target
@@ -8,50 +8,34 @@ critically damped ray of the phase plane: with ``e`` the distance to the stoppin
 
 Both joints run on one clock, so ``ρ_slave = ρ_master^(λ_s/λ_m)``: the certificate
 bisects the master's ρ into cells and encloses the slave's ρ by a sound power, which
-is much tighter than independent ``ρ1, ρ2 ∈ [0, 1]`` (DESIGN §3a).
+is much tighter than independent ``ρ1, ρ2 ∈ [0, 1]`` (docs/design.md §3).
 
 A state box is *certified* (returns 1) when the interval enclosure of the torque
 ``M(q) q̈ + C(q, q̇) q̇ + G(q)`` over every cell stays within ``±τ_max``; it is proven
 *infeasible* (−1) when some cell's enclosure lies wholly outside, since every path from
 the box passes through every ρ of that cell; otherwise it is undecided (0).
 
-The guard's parameter vector ``P`` (layout below) starts with the model vector, so the
-dynamics kernels accept it directly.
+The guard's parameter vector ``P`` is laid out in :mod:`guard.layout`.
 """
 from __future__ import annotations
+
+from collections import namedtuple
 
 import numpy as np
 from numba import njit
 
 from .interval import add, dn, icos, ipow01, isin, mul, scale, sqr, sub, up
-
-# Layout of the parameter vector shared by the numba kernels.
-P_A, P_B, P_D, P_G1, P_G2 = 0, 1, 2, 3, 4
-P_QMIN1, P_QMAX1, P_QMIN2, P_QMAX2 = 5, 6, 7, 8
-P_VMAX1, P_VMAX2, P_TMAX1, P_TMAX2 = 9, 10, 11, 12
-P_DT, P_EPS, P_MHARD, P_MSTOP = 13, 14, 15, 16
-P_BUDGET, P_DEPTH, P_NSUB = 17, 18, 19
-P_KP, P_KV, P_OBJ, P_REFINE = 20, 21, 22, 23
-# > 0 replaces the interval enclosure by checks at that many sampled points of the path:
-# the paper's foil (baselines.sampled), sharing everything else with the guard.
-P_SAMPLES = 24
-# The backup plan (guard.backup, docs/design.md §4): position margin on the integration
-# grid [rad], the braking cap c, the rest speed [rad/s], the rollout horizon [steps].
-P_MGRID, P_CBRAKE, P_VREST, P_HSTEPS = 25, 26, 27, 28
-# Timing the torque is certified for: 0 = as applied at once (after the guard's own delay
-# compensation), 1 = both at once and one step late (unknown master, the default).
-P_TIMING = 29
-# Bisection steps of the line search between the backup torque and the goal torque.
-P_LSITER = 30
-# 1: accept an action only when the backup plan from its next state is safe (the guard);
-# 0: accept on the stopping-path certificate of the next state alone (the paper, the foil).
-P_ROLLOUT = 31
-# Extra margin [rad] a new action must clear beyond what the backup plan's own next torque
-# needs (robustness of the chain to the plant's integration differing from the guard's).
-P_MSLACK = 32
-P_SIZE = 33
+from .layout import (P_A, P_B, P_D, P_DEPTH, P_G1, P_G2, P_MHARD, P_MSTOP, P_QMAX, P_QMAX1,
+                     P_QMAX2, P_QMIN, P_QMIN1, P_QMIN2, P_SAMPLES, P_TMAX1, P_TMAX2, P_VMAX)
 
 CERTIFIED, UNDECIDED, INFEASIBLE = 1, 0, -1
+
+#: One joint's stopping-path data for the part of a state box moving toward one limit:
+#: ``active`` 1.0 when that part exists, the stopping ``target`` [rad], the distance
+#: ``e`` to it [rad], the speed ``v`` toward it [rad/s], the deceleration magnitude
+#: ``amag = v²/e`` at ρ = 1 [rad/s²] and the rate ``lam = v/e`` [1/s], each as lo/hi bounds.
+JointPath = namedtuple("JointPath", "active target e_lo e_hi v_lo v_hi amag_lo amag_hi "
+                                    "lam_lo lam_hi")
 
 
 @njit(cache=True)
@@ -59,10 +43,11 @@ def _joint_path(ql, qh, vl, vh, t_lo, t_hi):
     """Per-joint stopping-path data for a state box, stopping at targets ``t_lo``/``t_hi``.
 
     Returns ``(status, up, dn)``: ``status`` is 1 when a path exists for every point,
-    0/−1 as for F; ``up``/``dn`` are tuples ``(flag, target, e_lo, e_hi, v_lo, v_hi,
-    amag_lo, amag_hi, lam_lo, lam_hi)`` for the part of the box moving up/down.
+    0/−1 as for F; ``up``/``dn`` are the :data:`JointPath` of the part of the box moving
+    up/down (inactive when there is none). The velocity bounds are signed (``dn``'s are
+    ≤ 0) and the deceleration and rate bounds are magnitudes.
     """
-    z = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    z = JointPath(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     upd = z
     dnd = z
     status = 1
@@ -78,7 +63,8 @@ def _joint_path(ql, qh, vl, vh, t_lo, t_hi):
         else:
             al, _ = sqr(v0, v0)
             _, ah = sqr(vh, vh)
-            upd = (1.0, tgt, el, eh, v0, vh, dn(al / eh), up(ah / el), dn(v0 / eh), up(vh / el))
+            upd = JointPath(1.0, tgt, el, eh, v0, vh, dn(al / eh), up(ah / el), dn(v0 / eh),
+                            up(vh / el))
     if vl < 0.0:
         tgt = t_lo
         el = dn(ql - tgt)
@@ -91,8 +77,18 @@ def _joint_path(ql, qh, vl, vh, t_lo, t_hi):
         else:
             al, _ = sqr(v1, v1)
             _, ah = sqr(vl, vl)
-            dnd = (1.0, tgt, el, eh, vl, v1, dn(al / eh), up(ah / el), dn(-v1 / eh), up(-vl / el))
+            dnd = JointPath(1.0, tgt, el, eh, vl, v1, dn(al / eh), up(ah / el), dn(-v1 / eh),
+                            up(-vl / el))
     return status, upd, dnd
+
+
+@njit(cache=True, inline="always")
+def _rate_range(upd, dnd):
+    """Bounds of a joint's stopping rate λ [1/s] over both directions (0 when at rest)."""
+    lo = min(upd.lam_lo if upd.active > 0.0 else np.inf, dnd.lam_lo if dnd.active > 0.0 else np.inf)
+    if lo == np.inf:
+        lo = 0.0
+    return lo, max(upd.lam_hi, dnd.lam_hi)
 
 
 @njit(cache=True, inline="always")
@@ -104,23 +100,25 @@ def _cell_state(upd, dnd, ql, qh, rl, rh):
     vh_ = -np.inf
     al_ = np.inf
     ah_ = -np.inf
-    if upd[0] > 0.0:
-        tgt, el, eh, v0, v1, a0, a1 = upd[1], upd[2], upd[3], upd[4], upd[5], upd[6], upd[7]
+    if upd.active > 0.0:
+        tgt, el, eh, v0, v1, a0, a1 = (upd.target, upd.e_lo, upd.e_hi, upd.v_lo, upd.v_hi,
+                                       upd.amag_lo, upd.amag_hi)
         pl = min(pl, dn(tgt - up(rh * eh)))
         ph = max(ph, up(tgt - dn(rl * el)))
         vl_ = min(vl_, dn(rl * v0))
         vh_ = max(vh_, up(rh * v1))
         al_ = min(al_, -up(rh * a1))
         ah_ = max(ah_, -dn(rl * a0))
-    if dnd[0] > 0.0:
-        tgt, el, eh, v0, v1, a0, a1 = dnd[1], dnd[2], dnd[3], dnd[4], dnd[5], dnd[6], dnd[7]
+    if dnd.active > 0.0:
+        tgt, el, eh, v0, v1, a0, a1 = (dnd.target, dnd.e_lo, dnd.e_hi, dnd.v_lo, dnd.v_hi,
+                                       dnd.amag_lo, dnd.amag_hi)
         pl = min(pl, dn(tgt + dn(rl * el)))
         ph = max(ph, up(tgt + up(rh * eh)))
         vl_ = min(vl_, dn(rh * v0))
         vh_ = max(vh_, up(rl * v1))
         al_ = min(al_, dn(rl * a0))
         ah_ = max(ah_, up(rh * a1))
-    if upd[0] == 0.0 and dnd[0] == 0.0:
+    if upd.active == 0.0 and dnd.active == 0.0:
         # v' = 0 exactly: the joint holds its position.
         return ql, qh, 0.0, 0.0, 0.0, 0.0
     return pl, ph, vl_, vh_, al_, ah_
@@ -163,25 +161,58 @@ def path_torque(P, p1l, p1h, v1l, v1h, a1l, a1h, p2l, p2h, v2l, v2h, a2l, a2h):
     return t1[0], t1[1], t2[0], t2[1]
 
 
-@njit(cache=True)
-def certify_state(P, q1l, q1h, q2l, q2h, v1l, v1h, v2l, v2h):
-    """F for a box of next states (positions [rad], velocities [rad/s]): 1, 0 or −1."""
+@njit(cache=True, inline="always")
+def _box_status(P, q1l, q1h, q2l, q2h, v1l, v1h, v2l, v2h):
+    """Position (eq 32, less the hard margin) and speed constraints of a state box, both
+    sides: −1 when no point meets them, 0 when some do not, 1 when all do."""
     status = 1
-    # Position and velocity constraints (eq 32, |q̇| ≤ v_max), both sides.
     for i in range(2):
         ql = q1l if i == 0 else q2l
         qh = q1h if i == 0 else q2h
         vl = v1l if i == 0 else v2l
         vh = v1h if i == 0 else v2h
-        hlo = P[P_QMIN1 + 2 * i] + P[P_MHARD]
-        hhi = P[P_QMAX1 + 2 * i] - P[P_MHARD]
-        vmax = P[P_VMAX1 + i]
+        hlo = P[P_QMIN[i]] + P[P_MHARD]
+        hhi = P[P_QMAX[i]] - P[P_MHARD]
+        vmax = P[P_VMAX[i]]
         if ql > hhi or qh < hlo or vl > vmax or vh < -vmax:
             return -1
         if qh > hhi or ql < hlo or vh > vmax or vl < -vmax:
             status = 0
-    if status == 0:
-        return 0
+    return status
+
+
+@njit(cache=True, inline="always")
+def _one_clock(u1, d1, u2, d2):
+    """The joint with the faster stop is the master; the slave's ρ is the master's to the
+    power ``λ_s/λ_m``, whose range is returned: ``(master_is_joint1, pow_lo, pow_hi)``."""
+    lam1l, lam1h = _rate_range(u1, d1)
+    lam2l, lam2h = _rate_range(u2, d2)
+    master1 = lam1h >= lam2h
+    if master1:
+        lml, lmh, lsl, lsh = lam1l, lam1h, lam2l, lam2h
+    else:
+        lml, lmh, lsl, lsh = lam2l, lam2h, lam1l, lam1h
+    if lmh <= 0.0:
+        return master1, 0.0, 0.0
+    rl = max(dn(lsl / lmh), 0.0)
+    rh = up(lsh / lml) if lml > 0.0 else np.inf
+    return master1, rl, rh
+
+
+@njit(cache=True, inline="always")
+def _cell_torque(P, u1, d1, u2, d2, q1l, q1h, q2l, q2h, r1l, r1h, r2l, r2h):
+    """Enclosure ``(t1l, t1h, t2l, t2h)`` of the path torque over one cell of (ρ1, ρ2)."""
+    p1l, p1h, w1l, w1h, a1l, a1h = _cell_state(u1, d1, q1l, q1h, r1l, r1h)
+    p2l, p2h, w2l, w2h, a2l, a2h = _cell_state(u2, d2, q2l, q2h, r2l, r2h)
+    return path_torque(P, p1l, p1h, w1l, w1h, a1l, a1h, p2l, p2h, w2l, w2h, a2l, a2h)
+
+
+@njit(cache=True)
+def certify_state(P, q1l, q1h, q2l, q2h, v1l, v1h, v2l, v2h):
+    """F for a box of next states (positions [rad], velocities [rad/s]): 1, 0 or −1."""
+    status = _box_status(P, q1l, q1h, q2l, q2h, v1l, v1h, v2l, v2h)
+    if status != 1:
+        return status
     if P[P_SAMPLES] > 0:
         return _certify_sampled(P, q1l, q1h, q2l, q2h, v1l, v1h, v2l, v2h)
     ms = P[P_MHARD] + P[P_MSTOP]
@@ -193,39 +224,26 @@ def certify_state(P, q1l, q1h, q2l, q2h, v1l, v1h, v2l, v2h):
         return -1
     if s1 == 0 or s2 == 0:
         return 0
-    lam1h = max(u1[9], d1[9])
-    lam2h = max(u2[9], d2[9])
-    lam1l = min(u1[8] if u1[0] > 0 else np.inf, d1[8] if d1[0] > 0 else np.inf)
-    lam2l = min(u2[8] if u2[0] > 0 else np.inf, d2[8] if d2[0] > 0 else np.inf)
-    if lam1l == np.inf:
-        lam1l = 0.0
-    if lam2l == np.inf:
-        lam2l = 0.0
-    master1 = lam1h >= lam2h
-    if master1:
-        lml, lmh, lsl, lsh = lam1l, lam1h, lam2l, lam2h
-    else:
-        lml, lmh, lsl, lsh = lam2l, lam2h, lam1l, lam1h
-    if lmh <= 0.0:
-        rl, rh = 0.0, 0.0
-    else:
-        rl = dn(lsl / lmh)
-        rh = up(lsh / lml) if lml > 0.0 else np.inf
-        rl = max(rl, 0.0)
+    master1, rl, rh = _one_clock(u1, d1, u2, d2)
+    t1max = P[P_TMAX1]
+    t2max = P[P_TMAX2]
+    # The path starts at ρ = 1 for every point of the box: if the torque there is out of
+    # range everywhere, no point is valid. This is where infeasibility is provable, since
+    # every cell reaching ρ = 0 contains the holding torque (docs/design.md §3).
+    t1l, t1h, t2l, t2h = _cell_torque(P, u1, d1, u2, d2, q1l, q1h, q2l, q2h,
+                                      1.0, 1.0, 1.0, 1.0)
+    if t1l > t1max or t1h < -t1max or t2l > t2max or t2h < -t2max:
+        return -1
+    return _bisect_rho(P, u1, d1, u2, d2, q1l, q1h, q2l, q2h, master1, rl, rh)
+
+
+@njit(cache=True, inline="always")
+def _bisect_rho(P, u1, d1, u2, d2, q1l, q1h, q2l, q2h, master1, rl, rh):
+    """Depth-first bisection of the master's ρ ∈ [0, 1], the high-ρ half first: the torque
+    is largest near the start of the stop, so undecided cells are found early."""
     t1max = P[P_TMAX1]
     t2max = P[P_TMAX2]
     depth_max = int(P[P_DEPTH])
-    # The path starts at ρ = 1 for every point of the box: if the torque there is out of
-    # range everywhere, no point is valid. This is where infeasibility is provable, since
-    # every cell reaching ρ = 0 contains the holding torque (DESIGN §3a).
-    p1l, p1h, w1l, w1h, a1l, a1h = _cell_state(u1, d1, q1l, q1h, 1.0, 1.0)
-    p2l, p2h, w2l, w2h, a2l, a2h = _cell_state(u2, d2, q2l, q2h, 1.0, 1.0)
-    t1l, t1h, t2l, t2h = path_torque(P, p1l, p1h, w1l, w1h, a1l, a1h,
-                                     p2l, p2h, w2l, w2h, a2l, a2h)
-    if t1l > t1max or t1h < -t1max or t2l > t2max or t2h < -t2max:
-        return -1
-    # Depth-first bisection of the master's ρ ∈ [0, 1], the high-ρ half first: the torque
-    # is largest near the start of the stop, so undecided boxes are found early.
     st_lo = np.empty(depth_max + 2)
     st_hi = np.empty(depth_max + 2)
     st_d = np.empty(depth_max + 2, dtype=np.int64)
@@ -243,10 +261,8 @@ def certify_state(P, q1l, q1h, q2l, q2h, v1l, v1h, v2l, v2h):
             r1l, r1h, r2l, r2h = ra, rb, sl, sh
         else:
             r1l, r1h, r2l, r2h = sl, sh, ra, rb
-        p1l, p1h, w1l, w1h, a1l, a1h = _cell_state(u1, d1, q1l, q1h, r1l, r1h)
-        p2l, p2h, w2l, w2h, a2l, a2h = _cell_state(u2, d2, q2l, q2h, r2l, r2h)
-        t1l, t1h, t2l, t2h = path_torque(P, p1l, p1h, w1l, w1h, a1l, a1h,
-                                         p2l, p2h, w2l, w2h, a2l, a2h)
+        t1l, t1h, t2l, t2h = _cell_torque(P, u1, d1, u2, d2, q1l, q1h, q2l, q2h,
+                                          r1l, r1h, r2l, r2h)
         if t1l > t1max or t1h < -t1max or t2l > t2max or t2h < -t2max:
             return -1
         if t1l < -t1max or t1h > t1max or t2l < -t2max or t2h > t2max:

@@ -1,4 +1,4 @@
-"""Two-link rigid-arm dynamics (DESIGN §1), shared by the guard, baselines, plant and FMUs.
+"""Two-link rigid-arm dynamics (docs/design.md §1), shared by the guard, baselines, plant and FMUs.
 
 The numba kernels take the lumped model vector ``[a, b, d, g1, g2]`` of
 :meth:`guard.params.ArmParams.model_vector` and plain floats, so the guard's whole
@@ -11,6 +11,7 @@ import math
 import numpy as np
 from numba import njit
 
+from .layout import P_A, P_B, P_D, P_G1, P_G2
 from .params import ArmParams
 
 __all__ = ["TwoLinkArm", "mass_matrix", "bias", "forward", "inverse", "zoh_step",
@@ -21,7 +22,7 @@ __all__ = ["TwoLinkArm", "mass_matrix", "bias", "forward", "inverse", "zoh_step"
 def mass_matrix(m, q2):
     """Inertia matrix entries ``(M11, M12, M22)`` at joint-2 angle ``q2``."""
     c = math.cos(q2)
-    return m[0] + 2.0 * m[1] * c, m[2] + m[1] * c, m[2]
+    return m[P_A] + 2.0 * m[P_B] * c, m[P_D] + m[P_B] * c, m[P_D]
 
 
 @njit(cache=True, inline="always")
@@ -29,8 +30,8 @@ def bias(m, q1, q2, dq1, dq2):
     """``h = C(q, dq) dq + G(q)`` [N·m]."""
     s = math.sin(q2)
     c12 = math.cos(q1 + q2)
-    h1 = -m[1] * s * (2.0 * dq1 * dq2 + dq2 * dq2) + m[3] * math.cos(q1) + m[4] * c12
-    h2 = m[1] * s * dq1 * dq1 + m[4] * c12
+    h1 = -m[P_B] * s * (2.0 * dq1 * dq2 + dq2 * dq2) + m[P_G1] * math.cos(q1) + m[P_G2] * c12
+    h2 = m[P_B] * s * dq1 * dq1 + m[P_G2] * c12
     return h1, h2
 
 
@@ -122,13 +123,13 @@ class TwoLinkArm:
     def Cdq(self, q, dq) -> np.ndarray:
         """Coriolis/centrifugal torque ``C(q, dq) dq`` [N·m]."""
         s = math.sin(q[1])
-        b = self.m[1]
+        b = self.m[P_B]
         return np.array([-b * s * (2 * dq[0] * dq[1] + dq[1] ** 2), b * s * dq[0] ** 2])
 
     def G(self, q) -> np.ndarray:
         """Gravity torque [N·m]."""
         c12 = math.cos(q[0] + q[1])
-        return np.array([self.m[3] * math.cos(q[0]) + self.m[4] * c12, self.m[4] * c12])
+        return np.array([self.m[P_G1] * math.cos(q[0]) + self.m[P_G2] * c12, self.m[P_G2] * c12])
 
     def forward_dynamics(self, q, dq, tau) -> np.ndarray:
         """Joint accelerations [rad/s²] under torque ``tau``."""

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import certificate as C
+from . import layout as L
 from .dynamics import posture_grid, zoh_step
 from .params import ArmParams, GuardParams, Limits
 from .backup import backup_torque
@@ -85,8 +85,8 @@ def max_acceleration(arm: ArmParams, limits: Limits, n: int = 73) -> float:
     best = 0.0
     for q2, M in posture_grid(m, n):
         Mi = np.abs(np.linalg.inv(M))
-        cor = m[1] * abs(math.sin(q2)) * np.array([3 * vmax[0] * vmax[1] + vmax[1] ** 2, vmax[0] ** 2])
-        grav = np.array([abs(m[3]) + abs(m[4]), abs(m[4])])
+        cor = m[L.P_B] * abs(math.sin(q2)) * np.array([3 * vmax[0] * vmax[1] + vmax[1] ** 2, vmax[0] ** 2])
+        grav = np.array([abs(m[L.P_G1]) + abs(m[L.P_G2]), abs(m[L.P_G2])])
         best = max(best, float(np.max(Mi @ (tmax + cor + grav))))
     return 1.1 * best
 
@@ -96,7 +96,7 @@ def default_margins(arm: ArmParams, limits: Limits, dt: float) -> tuple[float, f
 
     ``margin`` covers the guard's own prediction error (RK4 on its model versus the
     plant's integration); ``stop_margin = a_max δt²/32`` absorbs stopping paths faster than
-    one step, which a held torque cannot follow exactly (DESIGN §3a).
+    one step, which a held torque cannot follow exactly (docs/design.md §3).
     """
     a_max = max_acceleration(arm, limits)
     return 1e-7, a_max * dt * dt / 32.0
@@ -131,48 +131,53 @@ def safe_torque(P, q, dq) -> np.ndarray:
                                   float(np.clip(dq[0], -1e3, 1e3)), float(np.clip(dq[1], -1e3, 1e3))))
 
 
-def param_vector(arm: ArmParams, limits: Limits, dt: float, kp: float = 400.0,
-                 kv: float | None = None, margin: float = 1e-7,
-                 stop_margin: float = 0.0) -> np.ndarray:
-    """The numba kernels' parameter vector (layout in :mod:`guard.certificate`).
+def param_vector(arm: ArmParams, limits: Limits, dt: float,
+                 params: GuardParams | None = None) -> np.ndarray:
+    """The numba kernels' parameter vector (layout in :mod:`guard.layout`).
 
-    Baselines build theirs here too, so all methods share one model and one nominal law.
+    Every tuning field comes from ``params`` (the :class:`GuardParams` defaults when
+    ``None``); margins left ``None`` there follow :func:`default_margins`. Baselines build
+    theirs here too, so all methods share one model and one nominal law.
     """
-    P = np.zeros(C.P_SIZE)
-    P[0:5] = arm.model_vector()
-    P[C.P_QMIN1:C.P_QMAX2 + 1] = limits.vector()[0:4]
-    P[C.P_VMAX1], P[C.P_VMAX2] = limits.v_max
-    P[C.P_TMAX1], P[C.P_TMAX2] = limits.tau_max
-    P[C.P_DT] = dt
-    P[C.P_MHARD] = margin
-    P[C.P_MSTOP] = stop_margin
-    P[C.P_NSUB] = max(2, math.ceil(dt / 2.5e-4 - 1e-9))
-    P[C.P_KP] = kp
-    P[C.P_KV] = 2.0 * math.sqrt(kp) if kv is None else kv
-    P[C.P_EPS] = 1e-3
-    P[C.P_BUDGET] = 200
-    P[C.P_DEPTH] = 4
-    P[C.P_REFINE] = 12
-    nsub = P[C.P_NSUB]
+    params = params or GuardParams()
+    m_hard, m_stop = default_margins(arm, limits, dt)
+    margin = m_hard if params.margin is None else params.margin
+    P = np.zeros(L.P_SIZE)
+    P[L.P_A], P[L.P_B], P[L.P_D], P[L.P_G1], P[L.P_G2] = arm.model_vector()
+    P[L.P_QMIN1], P[L.P_QMIN2] = limits.q_min
+    P[L.P_QMAX1], P[L.P_QMAX2] = limits.q_max
+    P[L.P_VMAX1], P[L.P_VMAX2] = limits.v_max
+    P[L.P_TMAX1], P[L.P_TMAX2] = limits.tau_max
+    P[L.P_DT] = dt
+    P[L.P_MHARD] = margin
+    P[L.P_MSTOP] = m_stop if params.stop_margin is None else params.stop_margin
+    P[L.P_NSUB] = max(2, math.ceil(dt / 2.5e-4 - 1e-9))
+    P[L.P_KP] = params.kp
+    P[L.P_KV] = params.kv_eff
+    P[L.P_EPS] = params.eps
+    P[L.P_BUDGET] = params.max_boxes
+    P[L.P_DEPTH] = params.max_cell_depth
+    P[L.P_OBJ] = 0.0 if params.objective == "nominal" else 1.0
+    P[L.P_REFINE] = params.refine_iters
+    nsub = P[L.P_NSUB]
     # Positions are checked on the integration grid: between two grid points a joint can
     # turn around and go further by at most a_max h²/8 (docs/design.md §4.3).
     h = dt / nsub
     a_max = max_acceleration(arm, limits)
-    P[C.P_MGRID] = margin + a_max * h * h / 8.0
+    P[L.P_MGRID] = margin + a_max * h * h / 8.0
     # The backup plan is integrated on this same grid: a coarser one broke the tail argument
     # (docs/design.md §10).
-    P[C.P_CBRAKE] = 0.25
-    P[C.P_VREST] = 1e-6
-    P[C.P_HSTEPS] = min(20000, math.ceil(10.0 / dt))
-    P[C.P_TIMING] = 0.0
-    P[C.P_LSITER] = 8
-    P[C.P_ROLLOUT] = 1.0
-    P[C.P_MSLACK] = 1e-8
+    P[L.P_CBRAKE] = 0.25
+    P[L.P_VREST] = 1e-6
+    P[L.P_HSTEPS] = min(20000, math.ceil(10.0 / dt))
+    P[L.P_LSITER] = 8
+    P[L.P_ROLLOUT] = 1.0
+    P[L.P_MSLACK] = 1e-8
     return P
 
 
 class IntervalGuard:
-    """The paper's guard, made correct (DESIGN §2–3).
+    """The paper's guard, made correct (docs/design.md §2–4).
 
     Parameters
     ----------
@@ -196,19 +201,9 @@ class IntervalGuard:
         self.limits = limits
         self.dt = float(dt)
         self.params = params = params or GuardParams()
-        m_hard, m_stop = default_margins(arm, limits, dt)
-        self.margin = m_hard if params.margin is None else params.margin
-        self.stop_margin = m_stop if params.stop_margin is None else params.stop_margin
-        P = param_vector(arm, limits, self.dt, kp=params.kp, kv=params.kv_eff,
-                         margin=self.margin, stop_margin=self.stop_margin)
-        P[C.P_EPS] = params.eps
-        P[C.P_BUDGET] = params.max_boxes
-        P[C.P_DEPTH] = params.max_cell_depth
-        P[C.P_OBJ] = 0.0 if params.objective == "nominal" else 1.0
-        P[C.P_REFINE] = params.refine_iters
-        # Unknown master ordering (-1): certify each torque for both timings.
-        P[C.P_TIMING] = 1.0 if params.delay_steps < 0 else 0.0
-        self.P = P
+        self.P = P = param_vector(arm, limits, self.dt, params)
+        self.margin = float(P[L.P_MHARD])
+        self.stop_margin = float(P[L.P_MSTOP])
         self.reset()
 
     def reset(self) -> None:
@@ -220,12 +215,13 @@ class IntervalGuard:
         self._last2 = (0.0, 0.0)
         self._x_prev = None
         self.timing = 1 if self.params.delay_steps < 0 else 0
-        self._r = np.zeros(8)
+        self._r = np.zeros(L.R_SIZE)
 
     def warmup(self) -> None:
         """Compile (or load from cache) the numba kernels; no state is changed."""
         q = np.array(self.limits.q_min) * 0.5 + np.array(self.limits.q_max) * 0.5
-        r = np.array([q[0], q[1], 0.0, 0.0, 0.0, 0.0, q[0], q[1]])
+        r = np.zeros(L.R_SIZE)
+        r[L.R_Q1], r[L.R_Q2] = r[L.R_QN1], r[L.R_QN2] = q
         for timing in (0, 1, 2):
             guard_step(self.P, q[0], q[1], 0.0, 0.0, r, 0.0, 0.0, False, 0.0, 0.0, 0.0, timing)
             guard_step(self.P, self.limits.q_max[0] - 1e-3, q[1], 0.5, 0.0, r, 1e3, 0.0, True,
@@ -243,13 +239,15 @@ class IntervalGuard:
         q1, q2 = float(state.q[0]), float(state.q[1])
         v1, v2 = float(state.dq[0]), float(state.dq[1])
         r = self._r
-        r[0:2] = ref.q
-        r[2:4] = ref.dq
-        r[4:6] = ref.ddq
+        r[L.R_Q1], r[L.R_Q2] = ref.q
+        r[L.R_DQ1], r[L.R_DQ2] = ref.dq
+        r[L.R_DDQ1], r[L.R_DDQ2] = ref.ddq
         if ref.q_next is None:
-            r[6:8] = r[0:2] + self.dt * r[2:4] + 0.5 * self.dt ** 2 * r[4:6]
+            h = self.dt
+            r[L.R_QN1] = r[L.R_Q1] + h * r[L.R_DQ1] + 0.5 * h * h * r[L.R_DDQ1]
+            r[L.R_QN2] = r[L.R_Q2] + h * r[L.R_DQ2] + 0.5 * h * h * r[L.R_DDQ2]
         else:
-            r[6:8] = ref.q_next
+            r[L.R_QN1], r[L.R_QN2] = ref.q_next
         use_tn = ref.tau_nom is not None
         tn1 = tn2 = 0.0
         if use_tn:
@@ -268,7 +266,7 @@ class IntervalGuard:
             for t1, t2 in self._pending:
                 # Torques already committed by a delaying master act before ours does.
                 q1, q2, v1, v2, *_ = zoh_step(P, q1, q2, v1, v2, t1, t2, self.dt,
-                                              int(P[C.P_NSUB]))
+                                              int(P[L.P_NSUB]))
                 shift += self.dt
         t1, t2, mode, boxes, raw1, raw2 = guard_step(self.P, q1, q2, v1, v2, r, tn1, tn2,
                                                      use_tn, shift, *self._last, self.timing)
@@ -328,7 +326,7 @@ class IntervalGuard:
         if self._x_prev is None or not all(map(math.isfinite, self._x_prev)):
             return
         P = self.P
-        nsub = int(P[C.P_NSUB])
+        nsub = int(P[L.P_NSUB])
         x = np.array((q1, q2, v1, v2))
         gs = np.array(zoh_step(P, *self._x_prev, *self._last, self.dt, nsub)[:4])
         jac = np.array(zoh_step(P, *self._x_prev, *self._last2, self.dt, nsub)[:4])

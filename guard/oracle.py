@@ -8,8 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .certificate import P_MHARD, P_MSTOP, P_QMAX1, P_QMIN1
 from .dynamics import TwoLinkArm
+from .layout import P_A, P_B, P_D, P_G1, P_G2, P_MHARD, P_MSTOP, P_QMAX1, P_QMAX2, P_QMIN1, P_QMIN2
 
 __all__ = ["path_params", "dense_path_torque"]
 
@@ -19,8 +19,8 @@ def path_params(P, q, v):
     q = np.asarray(q, float)
     v = np.asarray(v, float)
     ms = P[P_MHARD] + P[P_MSTOP]
-    lo = np.array([P[P_QMIN1] + ms, P[P_QMIN1 + 2] + ms])
-    hi = np.array([P[P_QMAX1] - ms, P[P_QMAX1 + 2] - ms])
+    lo = np.array([P[P_QMIN1] + ms, P[P_QMIN2] + ms])
+    hi = np.array([P[P_QMAX1] - ms, P[P_QMAX2] - ms])
     tgt = np.where(v > 0, hi, np.where(v < 0, lo, q))
     e = np.abs(tgt - q)
     lam = np.where(e > 0, np.abs(v) / np.where(e > 0, e, 1), 0.0)
@@ -43,10 +43,10 @@ def dense_path_torque(arm: TwoLinkArm, P, q, v, n: int = 4000) -> np.ndarray:
     m = arm.m
     c2 = np.cos(qq[:, 1])
     s2 = np.sin(qq[:, 1])
-    m11 = m[0] + 2 * m[1] * c2
-    m12 = m[2] + m[1] * c2
+    m11 = m[P_A] + 2 * m[P_B] * c2
+    m12 = m[P_D] + m[P_B] * c2
     c12 = np.cos(qq[:, 0] + qq[:, 1])
-    t1 = (m11 * aa[:, 0] + m12 * aa[:, 1] - m[1] * s2 * (2 * vv[:, 0] * vv[:, 1] + vv[:, 1] ** 2)
-          + m[3] * np.cos(qq[:, 0]) + m[4] * c12)
-    t2 = m12 * aa[:, 0] + m[2] * aa[:, 1] + m[1] * s2 * vv[:, 0] ** 2 + m[4] * c12
+    t1 = (m11 * aa[:, 0] + m12 * aa[:, 1] - m[P_B] * s2 * (2 * vv[:, 0] * vv[:, 1] + vv[:, 1] ** 2)
+          + m[P_G1] * np.cos(qq[:, 0]) + m[P_G2] * c12)
+    t2 = m12 * aa[:, 0] + m[P_D] * aa[:, 1] + m[P_B] * s2 * vv[:, 0] ** 2 + m[P_G2] * c12
     return np.array([np.max(np.abs(t1)), np.max(np.abs(t2))])

@@ -25,24 +25,58 @@ the guard was told to cover.
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 
 import numpy as np
 from numba import njit
 
-from .backup import accel_scales, backup_torque, fallback_torque, limit_weights, pick_accel, rollout, step_inside
-from .certificate import (P_BUDGET, P_DT, P_EPS, P_KP, P_KV, P_MHARD, P_MSTOP, P_NSUB,
-                          P_LSITER, P_MGRID, P_MSLACK, P_OBJ, P_QMAX1, P_QMIN1, P_REFINE, P_ROLLOUT,
-                          P_TMAX1,
-                          P_VMAX1, certify_state)
-from .dynamics import bias, mass_matrix, solve2, zoh_step
+from .backup import (accel_scales, backup_torque, fallback_torque, limit_weights, pick_accel,
+                     rollout, step_inside)
+from .certificate import certify_state
+from .dynamics import bias, inverse, mass_matrix, solve2, zoh_step
 from .interval import add, scale
+from .layout import (P_BUDGET, P_DT, P_EPS, P_KP, P_KV, P_LSITER, P_MGRID, P_MHARD, P_MSLACK,
+                     P_MSTOP, P_NSUB, P_OBJ, P_QMAX, P_QMAX1, P_QMAX2, P_QMIN, P_QMIN1, P_QMIN2,
+                     P_REFINE, P_ROLLOUT, P_TMAX, P_TMAX1, P_TMAX2, P_VMAX, P_VMAX1, P_VMAX2,
+                     R_DDQ1, R_DDQ2, R_DQ1, R_DQ2, R_Q1, R_Q2, R_QN1, R_QN2)
 
 MODE_NOMINAL, MODE_RESCHEDULED, MODE_FALLBACK, MODE_BAD_INPUT = 0, 1, 2, 3
+
+#: What every stage of one guard step shares: the measured state ``q`` [rad], ``dq``
+#: [rad/s], the mass matrix ``M = [[m11, m12], [m12, m22]]`` and bias ``h = C q̇ + G``
+#: [N·m] there, and ``base = h − M q̇/δt``, so that the step torque realizing the next
+#: Euler velocity ``w`` is ``base + M w/δt`` (affine in ``w``).
+Step = namedtuple("Step", "q1 q2 dq1 dq2 m11 m12 m22 h1 h2 base1 base2")
 
 
 @njit(cache=True, inline="always")
 def _clip(x, lo, hi):
     return min(max(x, lo), hi)
+
+
+@njit(cache=True, inline="always")
+def step_context(P, q1, q2, dq1, dq2):
+    """The :data:`Step` of a measured state."""
+    idt = 1.0 / P[P_DT]
+    m11, m12, m22 = mass_matrix(P, q2)
+    h1, h2 = bias(P, q1, q2, dq1, dq2)
+    return Step(q1, q2, dq1, dq2, m11, m12, m22, h1, h2,
+                h1 - (m11 * dq1 + m12 * dq2) * idt, h2 - (m12 * dq1 + m22 * dq2) * idt)
+
+
+@njit(cache=True, inline="always")
+def _torque_for(P, s, w1, w2):
+    """Step torque [N·m] realizing next Euler velocity ``w``, clipped to the limits."""
+    idt = 1.0 / P[P_DT]
+    return (_clip(s.base1 + (s.m11 * w1 + s.m12 * w2) * idt, -P[P_TMAX1], P[P_TMAX1]),
+            _clip(s.base2 + (s.m12 * w1 + s.m22 * w2) * idt, -P[P_TMAX2], P[P_TMAX2]))
+
+
+@njit(cache=True, inline="always")
+def _velocity_of(P, s, t1, t2):
+    """Next Euler velocity [rad/s] that torque ``t`` realizes in one step."""
+    a1, a2 = solve2(s.m11, s.m12, s.m22, t1 - s.h1, t2 - s.h2)
+    return s.dq1 + a1 * P[P_DT], s.dq2 + a2 * P[P_DT]
 
 
 @njit(cache=True)
@@ -57,7 +91,7 @@ def check_step(P, z):
     n1, n2, v1, v2, lo1, hi1, lo2, hi2 = z
     mh = P[P_MHARD]
     if (lo1 < P[P_QMIN1] + mh or hi1 > P[P_QMAX1] - mh
-            or lo2 < P[P_QMIN1 + 2] + mh or hi2 > P[P_QMAX1 + 2] - mh):
+            or lo2 < P[P_QMIN2] + mh or hi2 > P[P_QMAX2] - mh):
         return -1
     return certify_state(P, n1, n1, n2, n2, v1, v1, v2, v2)
 
@@ -65,52 +99,49 @@ def check_step(P, z):
 @njit(cache=True)
 def computed_torque(P, q1, q2, dq1, dq2, qd1, qd2, dqd1, dqd2, ddqd1, ddqd2):
     """Nominal computed-torque law, eq 4, with the exact model (unclipped) [N·m]."""
-    kp = P[P_KP]
-    kv = P[P_KV]
-    a1 = kp * (qd1 - q1) + kv * (dqd1 - dq1) + ddqd1
-    a2 = kp * (qd2 - q2) + kv * (dqd2 - dq2) + ddqd2
-    m11, m12, m22 = mass_matrix(P, q2)
-    h1, h2 = bias(P, q1, q2, dq1, dq2)
-    return m11 * a1 + m12 * a2 + h1, m12 * a1 + m22 * a2 + h2
+    a1 = P[P_KP] * (qd1 - q1) + P[P_KV] * (dqd1 - dq1) + ddqd1
+    a2 = P[P_KP] * (qd2 - q2) + P[P_KV] * (dqd2 - dq2) + ddqd2
+    return inverse(P, q1, q2, dq1, dq2, a1, a2)
 
 
 @njit(cache=True)
-def certify_box(P, q1, q2, dq1, dq2, m11, m12, m22, base1, base2,
-                w1l, w1h, w2l, w2h, cq, cv):
-    """F(Q) for a box of next Euler velocities ``[w1l, w1h] × [w2l, w2h]``.
+def certify_box(P, s, w1l, w1h, w2l, w2h, cq, cv):
+    """F(Q) for a box of next Euler velocities ``[w1l, w1h] × [w2l, w2h]`` from step ``s``.
 
     Includes the current-step torque (affine in ``w``, so its range over the box is exact)
-    and the stopping path from the enclosed next state.
+    and the stopping path from the enclosed next state: the trapezoidal step (eq 7–8) plus
+    the enclosures ``cq``, ``cv`` (shape (2, 2): joint × lo/hi) of its difference to the
+    exact ZOH step.
     """
     dt = P[P_DT]
     idt = 1.0 / dt
     for i in range(2):
-        ma = (m11 if i == 0 else m12) * idt
-        mb = (m12 if i == 0 else m22) * idt
-        base = base1 if i == 0 else base2
+        ma = (s.m11 if i == 0 else s.m12) * idt
+        mb = (s.m12 if i == 0 else s.m22) * idt
+        base = s.base1 if i == 0 else s.base2
         lo = base + min(ma * w1l, ma * w1h) + min(mb * w2l, mb * w2h)
         hi = base + max(ma * w1l, ma * w1h) + max(mb * w2l, mb * w2h)
-        tm = P[P_TMAX1 + i]
+        tm = P[P_TMAX[i]]
         if lo > tm or hi < -tm:
             return -1
         if lo < -tm or hi > tm:
             return 0
     half = 0.5 * dt
-    s1 = add(dq1, dq1, w1l, w1h)
-    s2 = add(dq2, dq2, w2l, w2h)
+    s1 = add(s.dq1, s.dq1, w1l, w1h)
+    s2 = add(s.dq2, s.dq2, w2l, w2h)
     x1 = scale(half, s1[0], s1[1])
     x2 = scale(half, s2[0], s2[1])
-    y1 = add(q1, q1, x1[0], x1[1])
-    y2 = add(q2, q2, x2[0], x2[1])
-    p1 = add(y1[0], y1[1], cq[0], cq[1])
-    p2 = add(y2[0], y2[1], cq[2], cq[3])
-    u1 = add(w1l, w1h, cv[0], cv[1])
-    u2 = add(w2l, w2h, cv[2], cv[3])
+    y1 = add(s.q1, s.q1, x1[0], x1[1])
+    y2 = add(s.q2, s.q2, x2[0], x2[1])
+    p1 = add(y1[0], y1[1], cq[0, 0], cq[0, 1])
+    p2 = add(y2[0], y2[1], cq[1, 0], cq[1, 1])
+    u1 = add(w1l, w1h, cv[0, 0], cv[0, 1])
+    u2 = add(w2l, w2h, cv[1, 0], cv[1, 1])
     return certify_state(P, p1[0], p1[1], p2[0], p2[1], u1[0], u1[1], u2[0], u2[1])
 
 
 @njit(cache=True)
-def contract_torque(P, m11, m12, m22, base1, base2, l1, h1, l2, h2):
+def contract_torque(P, s, l1, h1, l2, h2):
     """Shrink a box of ``w`` to the hull of its part where the step torque is within limits.
 
     The step torque is affine in ``w`` (``τ_i = base_i + (M_i1 w1 + M_i2 w2)/δt``), so each
@@ -120,10 +151,10 @@ def contract_torque(P, m11, m12, m22, base1, base2, l1, h1, l2, h2):
     idt = 1.0 / P[P_DT]
     for _ in range(2):
         for i in range(2):
-            a = (m11 if i == 0 else m12) * idt
-            c = (m12 if i == 0 else m22) * idt
-            base = base1 if i == 0 else base2
-            tm = P[P_TMAX1 + i]
+            a = (s.m11 if i == 0 else s.m12) * idt
+            c = (s.m12 if i == 0 else s.m22) * idt
+            base = s.base1 if i == 0 else s.base2
+            tm = P[P_TMAX[i]]
             # a w1 ∈ [−tm, tm] − base − c [w2]
             if a != 0.0:
                 rl = -tm - base - max(c * l2, c * h2)
@@ -143,8 +174,9 @@ def contract_torque(P, m11, m12, m22, base1, base2, l1, h1, l2, h2):
 
 
 @njit(cache=True)
-def _corrections(P, q1, q2, dq1, dq2, m11, m12, m22, h1, h2, tn1, tn2, zn):
-    """Enclosure ``[cq1, cq2] × [cv1, cv2]`` of exact-ZOH minus trapezoidal next state.
+def corrections(P, s, tn1, tn2, zn):
+    """Enclosures ``cq``, ``cv`` (shape (2, 2): joint × lo/hi) of exact-ZOH minus
+    trapezoidal next position [rad] and velocity [rad/s].
 
     Sampled at the nominal torque (whose integrated step ``zn`` the caller has already) and
     the four corners of the torque box, then inflated (the difference is nearly affine in the
@@ -152,34 +184,33 @@ def _corrections(P, q1, q2, dq1, dq2, m11, m12, m22, h1, h2, tn1, tn2, zn):
     """
     dt = P[P_DT]
     nsub = int(P[P_NSUB])
-    out = np.empty(8)
-    out[0::2] = np.inf
-    out[1::2] = -np.inf
+    lo = np.full((2, 2), np.inf)
+    hi = np.full((2, 2), -np.inf)
     for k in range(5):
         if k == 4:
             t1, t2 = tn1, tn2
+            n1, n2, v1, v2 = zn[:4]
         else:
             t1 = P[P_TMAX1] * (1.0 if (k & 1) else -1.0)
-            t2 = P[P_TMAX1 + 1] * (1.0 if (k & 2) else -1.0)
-        a1, a2 = solve2(m11, m12, m22, t1 - h1, t2 - h2)
-        w1 = dq1 + a1 * dt
-        w2 = dq2 + a2 * dt
-        if k == 4:
-            n1, n2, v1, v2 = zn[0], zn[1], zn[2], zn[3]
-        else:
-            n1, n2, v1, v2, _, _, _, _ = zoh_step(P, q1, q2, dq1, dq2, t1, t2, dt, nsub)
-        c = (n1 - (q1 + (dq1 + w1) * 0.5 * dt), n2 - (q2 + (dq2 + w2) * 0.5 * dt),
-             v1 - w1, v2 - w2)
-        for j in range(4):
-            out[2 * j] = min(out[2 * j], c[j])
-            out[2 * j + 1] = max(out[2 * j + 1], c[j])
-    for j in range(4):
-        lo = out[2 * j]
-        hi = out[2 * j + 1]
-        pad = 0.25 * (hi - lo) + 1e-12 + 1e-6 * max(abs(lo), abs(hi))
-        out[2 * j] = lo - pad
-        out[2 * j + 1] = hi + pad
-    return out[0:4], out[4:8]
+            t2 = P[P_TMAX2] * (1.0 if (k & 2) else -1.0)
+            n1, n2, v1, v2, _, _, _, _ = zoh_step(P, s.q1, s.q2, s.dq1, s.dq2, t1, t2, dt, nsub)
+        w1, w2 = _velocity_of(P, s, t1, t2)
+        # row 0: position difference, row 1: velocity difference; column: joint
+        d = ((n1 - (s.q1 + (s.dq1 + w1) * 0.5 * dt), n2 - (s.q2 + (s.dq2 + w2) * 0.5 * dt)),
+             (v1 - w1, v2 - w2))
+        for r in range(2):
+            for j in range(2):
+                lo[r, j] = min(lo[r, j], d[r][j])
+                hi[r, j] = max(hi[r, j], d[r][j])
+    cq = np.empty((2, 2))
+    cv = np.empty((2, 2))
+    for r in range(2):
+        out = cq if r == 0 else cv
+        for j in range(2):
+            pad = 0.25 * (hi[r, j] - lo[r, j]) + 1e-12 + 1e-6 * max(abs(lo[r, j]), abs(hi[r, j]))
+            out[j, 0] = lo[r, j] - pad
+            out[j, 1] = hi[r, j] + pad
+    return cq, cv
 
 
 @njit(cache=True)
@@ -190,7 +221,7 @@ def _lb(wt1, wt2, l1, h1, l2, h2):
 
 
 @njit(cache=True)
-def ray_candidate(P, q1, q2, dq1, dq2, cq, cv):
+def ray_candidate(P, s, cq, cv):
     """Next velocity keeping each joint on its current stopping ray (docs/design.md §3).
 
     The trapezoidal next state lands on the same phase-plane ray, so the rest of the stop
@@ -204,34 +235,34 @@ def ray_candidate(P, q1, q2, dq1, dq2, cq, cv):
     w = np.zeros(2)
     in_buffer = False
     for i in range(2):
-        q = q1 if i == 0 else q2
-        v = dq1 if i == 0 else dq2
-        cqm = 0.5 * (cq[2 * i] + cq[2 * i + 1])
-        cvm = 0.5 * (cv[2 * i] + cv[2 * i + 1])
+        q = s.q1 if i == 0 else s.q2
+        v = s.dq1 if i == 0 else s.dq2
+        cqm = 0.5 * (cq[i, 0] + cq[i, 1])
+        cvm = 0.5 * (cv[i, 0] + cv[i, 1])
         e = 0.0
         if v > 0.0:
-            e = P[P_QMAX1 + 2 * i] - ms - q
+            e = P[P_QMAX[i]] - ms - q
             if e <= 0.0:
                 in_buffer = True
-                e = P[P_QMAX1 + 2 * i] - mh - q
+                e = P[P_QMAX[i]] - mh - q
         elif v < 0.0:
-            e = q - P[P_QMIN1 + 2 * i] - ms
+            e = q - P[P_QMIN[i]] - ms
             if e <= 0.0:
                 in_buffer = True
-                e = q - P[P_QMIN1 + 2 * i] - mh
+                e = q - P[P_QMIN[i]] - mh
         if e > 0.0:
             lam = abs(v) / e
-            s = 1.0 if v > 0.0 else -1.0
+            sg = 1.0 if v > 0.0 else -1.0
             # Solve v' = λ e' with e' = e − σ (v + w) δt/2 − σ c_q and v' = w + c_v.
-            w[i] = (s * lam * (e - s * v * 0.5 * dt - s * cqm) - cvm) / (1.0 + lam * 0.5 * dt)
+            w[i] = (sg * lam * (e - sg * v * 0.5 * dt - sg * cqm) - cvm) / (1.0 + lam * 0.5 * dt)
         else:
             w[i] = -cvm
         # A joint resting at (or inside) a stopping target must keep moving away from it
         # for every correction in the enclosure, or the next state is uncertifiable.
-        if q >= P[P_QMAX1 + 2 * i] - ms and v <= 0.0:
-            w[i] = min(w[i], -cv[2 * i + 1] - 1e-12)
-        if q <= P[P_QMIN1 + 2 * i] + ms and v >= 0.0:
-            w[i] = max(w[i], -cv[2 * i] + 1e-12)
+        if q >= P[P_QMAX[i]] - ms and v <= 0.0:
+            w[i] = min(w[i], -cv[i, 1] - 1e-12)
+        if q <= P[P_QMIN[i]] + ms and v >= 0.0:
+            w[i] = max(w[i], -cv[i, 0] + 1e-12)
     return w[0], w[1], in_buffer
 
 
@@ -271,6 +302,206 @@ def accept(P, q1, q2, dq1, dq2, t1, t2, xj, bj, timing, strict=True):
     return True
 
 
+@njit(cache=True, inline="always")
+def _accept_at(P, s, t1, t2, xj, bj, timing, strict=True):
+    return accept(P, s.q1, s.q2, s.dq1, s.dq2, t1, t2, xj, bj, timing, strict)
+
+
+@njit(cache=True)
+def jacobi_world(P, s, pu1, pu2, timing):
+    """Where the pending torque ``pu`` takes the arm (``xj``: q1, q2, dq1, dq2) and what the
+    backup would output there (``bj``, the first torque of the lagged plan): what a master
+    applying every torque one step late makes of the next step. Zeros when not needed."""
+    xj = np.zeros(4)
+    bj = np.zeros(2)
+    if timing != 0 and P[P_ROLLOUT] != 0.0:
+        zj = zoh_step(P, s.q1, s.q2, s.dq1, s.dq2, pu1, pu2, P[P_DT], int(P[P_NSUB]))
+        xj[0], xj[1], xj[2], xj[3] = zj[0], zj[1], zj[2], zj[3]
+        bj[0], bj[1] = backup_torque(P, xj[0], xj[1], xj[2], xj[3])
+    return xj, bj
+
+
+@njit(cache=True)
+def initial_box(P, s, cq, cv):
+    """``Q0``: the hull of the next Euler velocities the torque parallelogram reaches
+    (eq 13–14 done right), within the velocity limits and the position bounds (eq 32).
+
+    A joint may end past its stopping target only while it moves away from it, so each
+    coordinate gets one position bound per side. Returns ``(lo1, hi1, lo2, hi2, nonempty)``.
+    """
+    dt = P[P_DT]
+    idt = 1.0 / dt
+    an1, an2 = solve2(s.m11, s.m12, s.m22, -s.h1, -s.h2)
+    det = s.m11 * s.m22 - s.m12 * s.m12
+    r1 = dt * (abs(s.m22 / det) * P[P_TMAX1] + abs(-s.m12 / det) * P[P_TMAX2])
+    r2 = dt * (abs(-s.m12 / det) * P[P_TMAX1] + abs(s.m11 / det) * P[P_TMAX2])
+    lo = np.empty(2)
+    hi = np.empty(2)
+    lo[0] = max(s.dq1 + an1 * dt - r1, -P[P_VMAX1] - cv[0, 0])
+    hi[0] = min(s.dq1 + an1 * dt + r1, P[P_VMAX1] - cv[0, 1])
+    lo[1] = max(s.dq2 + an2 * dt - r2, -P[P_VMAX2] - cv[1, 0])
+    hi[1] = min(s.dq2 + an2 * dt + r2, P[P_VMAX2] - cv[1, 1])
+    mh = P[P_MHARD]
+    ms = mh + P[P_MSTOP]
+    for i in range(2):
+        qi = s.q1 if i == 0 else s.q2
+        vi = s.dq1 if i == 0 else s.dq2
+        top = 2.0 * (P[P_QMAX[i]] - ms - qi - cq[i, 1]) * idt - vi
+        top = max(top - 1e-12 * (1.0 + abs(top)), -cv[i, 1])
+        top = min(top, 2.0 * (P[P_QMAX[i]] - mh - qi - cq[i, 1]) * idt - vi)
+        bot = 2.0 * (P[P_QMIN[i]] + ms - qi - cq[i, 0]) * idt - vi
+        bot = min(bot + 1e-12 * (1.0 + abs(bot)), -cv[i, 0])
+        bot = max(bot, 2.0 * (P[P_QMIN[i]] + mh - qi - cq[i, 0]) * idt - vi)
+        lo[i] = max(lo[i], bot)
+        hi[i] = min(hi[i], top)
+    if lo[0] > hi[0] or lo[1] > hi[1]:
+        return lo[0], hi[0], lo[1], hi[1], False
+    return contract_torque(P, s, lo[0], hi[0], lo[1], hi[1])
+
+
+@njit(cache=True)
+def target_velocity(P, s, tn1, tn2, qn1, qn2):
+    """The next Euler velocity [rad/s] the search aims at: the nominal torque's (or, with
+    the paper's objective eq 30, the trapezoidal step closest to the reference ``qn`` at
+    t + δt), capped by the soft approach.
+
+    Soft approach: never aim faster toward a stopping target than κ·e. With the step
+    e' = e − (v + w)δt/2 and w = κ e, the distance obeys e₊ = (1 − c) e − c e₋ with
+    c = κδt/2, whose roots are real and positive for c < 3 − 2√2 ≈ 0.17: the joint settles
+    onto its target monotonically instead of alternating ±v every step (the trapezoidal
+    step's Nyquist mode, which eq 30 alone excites at a limit). κ = 0.2/δt also keeps the
+    target stoppable by the backup plan (which, braking at c = 1/4 of the speed per step,
+    travels 3.5 v δt), measured to the plan's own margin.
+    """
+    dt = P[P_DT]
+    idt = 1.0 / dt
+    if P[P_OBJ] == 0.0:
+        e1, e2 = solve2(s.m11, s.m12, s.m22, tn1 - s.h1, tn2 - s.h2)
+        wt1 = s.dq1 + dt * e1
+        wt2 = s.dq2 + dt * e2
+    else:
+        wt1 = 2.0 * (qn1 - s.q1) * idt - s.dq1
+        wt2 = 2.0 * (qn2 - s.q2) * idt - s.dq2
+    kap = 0.2 * idt
+    ms = P[P_MHARD] + P[P_MSTOP]
+    if P[P_ROLLOUT] != 0.0:
+        # aim a little inside the margin a new action must clear, so that a joint resting
+        # at it is drawn back in rather than held on the boundary
+        ms = max(ms, P[P_MGRID] + 4.0 * P[P_MSLACK])
+    wt1 = max(min(wt1, kap * (P[P_QMAX1] - ms - s.q1)), -kap * (s.q1 - P[P_QMIN1] - ms))
+    wt2 = max(min(wt2, kap * (P[P_QMAX2] - ms - s.q2)), -kap * (s.q2 - P[P_QMIN2] - ms))
+    return wt1, wt2
+
+
+@njit(cache=True)
+def rescheduled(P, s, cq, cv, box, wt1, wt2, ray, xj, bj, timing):
+    """The paper's rescheduling: the certified velocity nearest the target ``wt``, by
+    branch-and-bound over ``box`` = Q0 (seeded with the ray point ``ray``), refined by point
+    bisection, then accepted on the exact step (:func:`accept`).
+
+    Returns ``(have, t1, t2, w1, w2, objective, boxes)``.
+    """
+    lo1, hi1, lo2, hi2, nonempty = box
+    yr1, yr2, in_buffer = ray
+    boxes = 0
+    found = False
+    b1 = 0.0
+    b2 = 0.0
+    best = np.inf
+    if nonempty and not in_buffer:
+        # The ray point seeds the incumbent: the search then only has to beat it.
+        boxes += 1
+        if certify_box(P, s, yr1, yr1, yr2, yr2, cq, cv) == 1:
+            found = True
+            b1, b2 = yr1, yr2
+            best = (yr1 - wt1) ** 2 + (yr2 - wt2) ** 2
+    if nonempty:
+        found, b1, b2, best, boxes = _branch_and_bound(
+            P, s, cq, cv, lo1, hi1, lo2, hi2, wt1, wt2, found, b1, b2, best, boxes)
+    if not found:
+        return False, 0.0, 0.0, 0.0, 0.0, np.inf, boxes
+    r1, r2, boxes = _refine(P, s, cq, cv, _clip(wt1, lo1, hi1), _clip(wt2, lo2, hi2),
+                            b1, b2, boxes)
+    for attempt in range(2):
+        c1 = r1 if attempt == 0 else b1
+        c2 = r2 if attempt == 0 else b2
+        t1, t2 = _torque_for(P, s, c1, c2)
+        boxes += 1
+        if _accept_at(P, s, t1, t2, xj, bj, timing):
+            return True, t1, t2, c1, c2, (c1 - wt1) ** 2 + (c2 - wt2) ** 2, boxes
+        if r1 == b1 and r2 == b2:
+            break
+    return False, 0.0, 0.0, 0.0, 0.0, np.inf, boxes
+
+
+@njit(cache=True)
+def goal_torque(P, s, wt1, wt2):
+    """The torque [N·m] of the realizable acceleration nearest the target's, never pushing
+    a joint toward a limit to get another one closer (clipping each torque alone would
+    change the direction of the motion), and that acceleration [rad/s²]."""
+    idt = 1.0 / P[P_DT]
+    tm1 = P[P_TMAX1]
+    tm2 = P[P_TMAX2]
+    ga = np.empty(2)
+    ga[0] = (wt1 - s.dq1) * idt
+    ga[1] = (wt2 - s.dq2) * idt
+    sc1, sc2 = accel_scales(s.m11, s.m12, s.m22, tm1, tm2)
+    wlo, whi = limit_weights(P, s.q1, s.q2, wt1, wt2, sc1, sc2)
+    ga1, ga2 = pick_accel(s.m11, s.m12, s.m22, s.h1, s.h2, tm1, tm2, ga, ga, wlo, whi,
+                          np.zeros(2))
+    g1 = _clip(s.m11 * ga1 + s.m12 * ga2 + s.h1, -tm1, tm1)
+    g2 = _clip(s.m12 * ga1 + s.m22 * ga2 + s.h2, -tm2, tm2)
+    return g1, g2, ga1, ga2
+
+
+@njit(cache=True)
+def toward_goal(P, s, wt1, wt2, xj, bj, timing):
+    """Line search between the backup torque (certified through the previous step's plan)
+    and the goal torque: the most of the goal the plan allows, then each joint pushed on
+    alone when one is blocked.
+
+    Returns ``(have, t1, t2, w1, w2, objective, boxes)``; ``have`` is False only when the
+    backup torque itself is not certified.
+    """
+    ub1, ub2 = backup_torque(P, s.q1, s.q2, s.dq1, s.dq2)
+    boxes = 1
+    if not _accept_at(P, s, ub1, ub2, xj, bj, timing, False):
+        return False, 0.0, 0.0, 0.0, 0.0, np.inf, boxes
+    g1, g2, ga1, ga2 = goal_torque(P, s, wt1, wt2)
+    slo = 0.0
+    shi = 1.0
+    for it in range(int(P[P_LSITER])):
+        x = 1.0 if it == 0 else 0.5 * (slo + shi)
+        boxes += 1
+        if _accept_at(P, s, ub1 + x * (g1 - ub1), ub2 + x * (g2 - ub2), xj, bj, timing):
+            slo = x
+            if it == 0:
+                break
+        else:
+            shi = x
+    t1 = ub1 + slo * (g1 - ub1)
+    t2 = ub2 + slo * (g2 - ub2)
+    if slo < 1.0:
+        # A joint blocked at its limit stops the line search for both: move each
+        # joint's acceleration toward its goal alone, the other's kept.
+        t1, t2, boxes = _coordinate_push(P, s, t1, t2, ga1, ga2, xj, bj, timing, boxes)
+    c1, c2 = _velocity_of(P, s, t1, t2)
+    return True, t1, t2, c1, c2, (c1 - wt1) ** 2 + (c2 - wt2) ** 2, boxes
+
+
+@njit(cache=True)
+def _foil_ray(P, s, ray):
+    """The sampled foil's last resort: stay on the current stopping ray, certified as the
+    paper would (on the exact step's end state, the stop margin dropped inside it)."""
+    yr1, yr2, in_buffer = ray
+    t1, t2 = _torque_for(P, s, yr1, yr2)
+    Pr = P
+    if in_buffer:
+        Pr = P.copy()
+        Pr[P_MSTOP] = 0.0
+    return exact_check(Pr, s.q1, s.q2, s.dq1, s.dq2, t1, t2) == 1, t1, t2
+
+
 @njit(cache=True)
 def guard_kernel(P, q1, q2, dq1, dq2, tn1, tn2, qn1, qn2, pu1, pu2, timing):
     """One guard step. ``tn`` is the nominal torque [N·m] (unclipped), ``qn`` the reference
@@ -281,211 +512,48 @@ def guard_kernel(P, q1, q2, dq1, dq2, tn1, tn2, qn1, qn2, pu1, pu2, timing):
 
     Returns ``(tau1, tau2, mode, boxes, w1, w2)``.
     """
-    dt = P[P_DT]
-    idt = 1.0 / dt
-    tm1 = P[P_TMAX1]
-    tm2 = P[P_TMAX1 + 1]
-    m11, m12, m22 = mass_matrix(P, q2)
-    h1, h2 = bias(P, q1, q2, dq1, dq2)
-    base1 = h1 - (m11 * dq1 + m12 * dq2) * idt
-    base2 = h2 - (m12 * dq1 + m22 * dq2) * idt
-    # The Jacobi world: where the pending torque takes the arm, and what the backup would
-    # output there (the first torque of the lagged plan).
-    xj = np.zeros(4)
-    bj = np.zeros(2)
-    if timing != 0 and P[P_ROLLOUT] != 0.0:
-        zj = zoh_step(P, q1, q2, dq1, dq2, pu1, pu2, dt, int(P[P_NSUB]))
-        xj[0], xj[1], xj[2], xj[3] = zj[0], zj[1], zj[2], zj[3]
-        bj[0], bj[1] = backup_torque(P, xj[0], xj[1], xj[2], xj[3])
-
-    tc1 = _clip(tn1, -tm1, tm1)
-    tc2 = _clip(tn2, -tm2, tm2)
-    a1, a2 = solve2(m11, m12, m22, tc1 - h1, tc2 - h2)
-    if accept(P, q1, q2, dq1, dq2, tc1, tc2, xj, bj, timing):
-        return tc1, tc2, MODE_NOMINAL, 0, dq1 + a1 * dt, dq2 + a2 * dt
-    zn = zoh_step(P, q1, q2, dq1, dq2, tc1, tc2, dt, int(P[P_NSUB]))
-    cq, cv = _corrections(P, q1, q2, dq1, dq2, m11, m12, m22, h1, h2, tc1, tc2, zn)
-
-    # Q0: hull of the torque parallelogram (eq 13–14 done right), velocity and position limits.
-    an1, an2 = solve2(m11, m12, m22, -h1, -h2)
-    det = m11 * m22 - m12 * m12
-    i11 = m22 / det
-    i12 = -m12 / det
-    i22 = m11 / det
-    r1 = dt * (abs(i11) * tm1 + abs(i12) * tm2)
-    r2 = dt * (abs(i12) * tm1 + abs(i22) * tm2)
-    lo1 = dq1 + an1 * dt - r1
-    hi1 = dq1 + an1 * dt + r1
-    lo2 = dq2 + an2 * dt - r2
-    hi2 = dq2 + an2 * dt + r2
-    lo1 = max(lo1, -P[P_VMAX1] - cv[0])
-    hi1 = min(hi1, P[P_VMAX1] - cv[1])
-    lo2 = max(lo2, -P[P_VMAX1 + 1] - cv[2])
-    hi2 = min(hi2, P[P_VMAX1 + 1] - cv[3])
-    # Position (eq 32) and stopping target: a joint may end past its stopping target only
-    # while it moves away from it, so each coordinate gets one bound per side.
-    mh = P[P_MHARD]
-    ms = mh + P[P_MSTOP]
-    for i in range(2):
-        qi = q1 if i == 0 else q2
-        vi = dq1 if i == 0 else dq2
-        top = 2.0 * (P[P_QMAX1 + 2 * i] - ms - qi - cq[2 * i + 1]) * idt - vi
-        top = max(top - 1e-12 * (1.0 + abs(top)), -cv[2 * i + 1])
-        top = min(top, 2.0 * (P[P_QMAX1 + 2 * i] - mh - qi - cq[2 * i + 1]) * idt - vi)
-        bot = 2.0 * (P[P_QMIN1 + 2 * i] + ms - qi - cq[2 * i]) * idt - vi
-        bot = min(bot + 1e-12 * (1.0 + abs(bot)), -cv[2 * i])
-        bot = max(bot, 2.0 * (P[P_QMIN1 + 2 * i] + mh - qi - cq[2 * i]) * idt - vi)
-        if i == 0:
-            lo1 = max(lo1, bot)
-            hi1 = min(hi1, top)
-        else:
-            lo2 = max(lo2, bot)
-            hi2 = min(hi2, top)
-    nonempty = False
-    if lo1 <= hi1 and lo2 <= hi2:
-        lo1, hi1, lo2, hi2, nonempty = contract_torque(P, m11, m12, m22, base1, base2,
-                                                       lo1, hi1, lo2, hi2)
-
-    if P[P_OBJ] == 0.0:
-        e1, e2 = solve2(m11, m12, m22, tn1 - h1, tn2 - h2)
-        wt1 = dq1 + dt * e1
-        wt2 = dq2 + dt * e2
-    else:
-        # eq 30: the next trapezoidal position closest to the reference at t + δt.
-        wt1 = 2.0 * (qn1 - q1) * idt - dq1
-        wt2 = 2.0 * (qn2 - q2) * idt - dq2
-
-    # Soft approach: never aim faster toward a stopping target than κ·e. With the step
-    # e' = e − (v + w)δt/2 and w = κ e, the distance obeys e₊ = (1 − c) e − c e₋ with
-    # c = κδt/2, whose roots are real and positive for c < 3 − 2√2 ≈ 0.17: the joint settles onto
-    # its target monotonically instead of alternating ±v every step (the trapezoidal
-    # step's Nyquist mode, which eq 30 alone excites at a limit).
-    # κ = 0.2/δt also keeps the target stoppable by the backup plan (which, braking at
-    # c = 1/4 of the speed per step, travels 3.5 v δt), measured to the plan's own margin.
-    kap = 0.2 * idt
-    if P[P_ROLLOUT] != 0.0:
-        # aim a little inside the margin a new action must clear, so that a joint resting
-        # at it is drawn back in rather than held on the boundary
-        ms = max(ms, P[P_MGRID] + 4.0 * P[P_MSLACK])
-    e_up1 = P[P_QMAX1] - ms - q1
-    e_dn1 = q1 - P[P_QMIN1] - ms
-    e_up2 = P[P_QMAX1 + 2] - ms - q2
-    e_dn2 = q2 - P[P_QMIN1 + 2] - ms
-    wt1 = max(min(wt1, kap * e_up1), -kap * e_dn1)
-    wt2 = max(min(wt2, kap * e_up2), -kap * e_dn2)
-
-    boxes = 0
-    found = False
-    b1 = 0.0
-    b2 = 0.0
-    best = np.inf
-    yr1, yr2, in_buffer = ray_candidate(P, q1, q2, dq1, dq2, cq, cv)
-    if nonempty and not in_buffer:
-        # The ray point seeds the incumbent: the search then only has to beat it.
-        boxes += 1
-        if certify_box(P, q1, q2, dq1, dq2, m11, m12, m22, base1, base2,
-                       yr1, yr1, yr2, yr2, cq, cv) == 1:
-            found = True
-            b1, b2 = yr1, yr2
-            best = (yr1 - wt1) ** 2 + (yr2 - wt2) ** 2
-    if nonempty:
-        found, b1, b2, best, boxes = _branch_and_bound(
-            P, q1, q2, dq1, dq2, m11, m12, m22, base1, base2, cq, cv,
-            lo1, hi1, lo2, hi2, wt1, wt2, found, b1, b2, best, boxes)
-
-    # The best action found so far (torque, next Euler velocity, objective).
-    have = False
-    bt1 = bt2 = bw1 = bw2 = 0.0
-    bobj = np.inf
-    if found:
-        r1_, r2_, boxes = _refine(P, q1, q2, dq1, dq2, m11, m12, m22, base1, base2, cq, cv,
-                                  _clip(wt1, lo1, hi1), _clip(wt2, lo2, hi2), b1, b2, boxes)
-        for attempt in range(2):
-            c1 = r1_ if attempt == 0 else b1
-            c2 = r2_ if attempt == 0 else b2
-            t1 = _clip(base1 + (m11 * c1 + m12 * c2) * idt, -tm1, tm1)
-            t2 = _clip(base2 + (m12 * c1 + m22 * c2) * idt, -tm2, tm2)
-            boxes += 1
-            if accept(P, q1, q2, dq1, dq2, t1, t2, xj, bj, timing):
-                have = True
-                bt1, bt2, bw1, bw2 = t1, t2, c1, c2
-                bobj = (c1 - wt1) ** 2 + (c2 - wt2) ** 2
-                break
-            if r1_ == b1 and r2_ == b2:
-                break
-
+    s = step_context(P, q1, q2, dq1, dq2)
+    xj, bj = jacobi_world(P, s, pu1, pu2, timing)
+    tc1 = _clip(tn1, -P[P_TMAX1], P[P_TMAX1])
+    tc2 = _clip(tn2, -P[P_TMAX2], P[P_TMAX2])
+    if _accept_at(P, s, tc1, tc2, xj, bj, timing):
+        w1, w2 = _velocity_of(P, s, tc1, tc2)
+        return tc1, tc2, MODE_NOMINAL, 0, w1, w2
+    zn = zoh_step(P, q1, q2, dq1, dq2, tc1, tc2, P[P_DT], int(P[P_NSUB]))
+    cq, cv = corrections(P, s, tc1, tc2, zn)
+    box = initial_box(P, s, cq, cv)
+    wt1, wt2 = target_velocity(P, s, tn1, tn2, qn1, qn2)
+    ray = ray_candidate(P, s, cq, cv)
+    have, bt1, bt2, bw1, bw2, bobj, boxes = rescheduled(P, s, cq, cv, box, wt1, wt2, ray,
+                                                        xj, bj, timing)
     if P[P_ROLLOUT] == 0.0:
-        # The foil: stay on the current stopping ray, certified as the paper would.
         if not have:
-            t1 = _clip(base1 + (m11 * yr1 + m12 * yr2) * idt, -tm1, tm1)
-            t2 = _clip(base2 + (m12 * yr1 + m22 * yr2) * idt, -tm2, tm2)
-            Pr = P
-            if in_buffer:
-                Pr = P.copy()
-                Pr[P_MSTOP] = 0.0
-            if exact_check(Pr, q1, q2, dq1, dq2, t1, t2) == 1:
-                return t1, t2, MODE_RESCHEDULED, boxes, yr1, yr2
+            ok, t1, t2 = _foil_ray(P, s, ray)
+            if ok:
+                return t1, t2, MODE_RESCHEDULED, boxes, ray[0], ray[1]
     else:
-        # Line search between the backup torque (certified through the previous step's
-        # plan) and the goal torque: the most of the goal the plan allows.
-        ub1, ub2 = backup_torque(P, q1, q2, dq1, dq2)
-        boxes += 1
-        if accept(P, q1, q2, dq1, dq2, ub1, ub2, xj, bj, timing, False):
-            # The goal: the realizable acceleration nearest the target's, never pushing a
-            # joint toward a limit to get another one closer (clipping each torque alone
-            # would change the direction of the motion).
-            ga = np.empty(2)
-            ga[0] = (wt1 - dq1) * idt
-            ga[1] = (wt2 - dq2) * idt
-            sc1, sc2 = accel_scales(m11, m12, m22, tm1, tm2)
-            wlo, whi = limit_weights(P, q1, q2, wt1, wt2, sc1, sc2)
-            ga1, ga2 = pick_accel(m11, m12, m22, h1, h2, tm1, tm2, ga, ga, wlo, whi, np.zeros(2))
-            g1 = _clip(m11 * ga1 + m12 * ga2 + h1, -tm1, tm1)
-            g2 = _clip(m12 * ga1 + m22 * ga2 + h2, -tm2, tm2)
-            slo = 0.0
-            shi = 1.0
-            for it in range(int(P[P_LSITER])):
-                s = 1.0 if it == 0 else 0.5 * (slo + shi)
-                boxes += 1
-                if accept(P, q1, q2, dq1, dq2, ub1 + s * (g1 - ub1), ub2 + s * (g2 - ub2),
-                          xj, bj, timing):
-                    slo = s
-                    if it == 0:
-                        break
-                else:
-                    shi = s
-            t1 = ub1 + slo * (g1 - ub1)
-            t2 = ub2 + slo * (g2 - ub2)
-            if slo < 1.0:
-                # A joint blocked at its limit stops the line search for both: move each
-                # joint's acceleration toward its goal alone, the other's kept.
-                t1, t2, boxes = _coordinate_push(P, q1, q2, dq1, dq2, m11, m12, m22, h1, h2,
-                                                 t1, t2, ga1, ga2, xj, bj, timing, boxes)
-            e1, e2 = solve2(m11, m12, m22, t1 - h1, t2 - h2)
-            c1 = dq1 + e1 * dt
-            c2 = dq2 + e2 * dt
-            obj = (c1 - wt1) ** 2 + (c2 - wt2) ** 2
-            if obj < bobj:
-                have = True
-                bt1, bt2, bw1, bw2, bobj = t1, t2, c1, c2, obj
+        ok, t1, t2, c1, c2, obj, nb = toward_goal(P, s, wt1, wt2, xj, bj, timing)
+        boxes += nb
+        if ok and obj < bobj:
+            have = True
+            bt1, bt2, bw1, bw2 = t1, t2, c1, c2
     if have:
         # within the limits by construction; the clip only removes a last-ulp rounding
-        return _clip(bt1, -tm1, tm1), _clip(bt2, -tm2, tm2), MODE_RESCHEDULED, boxes, bw1, bw2
-
+        return (_clip(bt1, -P[P_TMAX1], P[P_TMAX1]), _clip(bt2, -P[P_TMAX2], P[P_TMAX2]),
+                MODE_RESCHEDULED, boxes, bw1, bw2)
     # Fallback (mode 2): no torque is certified; the least overshoot the plans predict.
     t1, t2 = fallback_torque(P, q1, q2, dq1, dq2)
     return t1, t2, MODE_FALLBACK, boxes, 0.0, 0.0
 
 
 @njit(cache=True)
-def _coordinate_push(P, q1, q2, dq1, dq2, m11, m12, m22, h1, h2, t1, t2, ga1, ga2,
-                     xj, bj, timing, boxes):
+def _coordinate_push(P, s, t1, t2, ga1, ga2, xj, bj, timing, boxes):
     """From a certified torque ``t``, bisect each joint's acceleration toward the goal's
     (``ga``), the other joint's acceleration held; only realizable, certified points are
     taken."""
     tm1 = P[P_TMAX1]
-    tm2 = P[P_TMAX1 + 1]
-    a1, a2 = solve2(m11, m12, m22, t1 - h1, t2 - h2)
+    tm2 = P[P_TMAX2]
+    a1, a2 = solve2(s.m11, s.m12, s.m22, t1 - s.h1, t2 - s.h2)
     # the output is always a torque that was itself accepted (never re-derived from a1, a2)
     b1t, b2t = t1, t2
     for i in range(2):
@@ -499,28 +567,23 @@ def _coordinate_push(P, q1, q2, dq1, dq2, m11, m12, m22, h1, h2, t1, t2, ga1, ga
             c = goal if it == 0 else 0.5 * (lo + hi)
             b1 = c if i == 0 else a1
             b2 = c if i == 1 else a2
-            u1 = m11 * b1 + m12 * b2 + h1
-            u2 = m12 * b1 + m22 * b2 + h2
+            u1 = s.m11 * b1 + s.m12 * b2 + s.h1
+            u2 = s.m12 * b1 + s.m22 * b2 + s.h2
             ok = abs(u1) <= tm1 and abs(u2) <= tm2
             boxes += 1
-            if ok and accept(P, q1, q2, dq1, dq2, u1, u2, xj, bj, timing):
+            if ok and _accept_at(P, s, u1, u2, xj, bj, timing):
                 lo = c
                 b1t, b2t = u1, u2
                 if it == 0:
                     break
             else:
                 hi = c
-        if i == 0:
-            a1 = lo
-        else:
-            a2 = lo
-        a1, a2 = solve2(m11, m12, m22, b1t - h1, b2t - h2)
+        a1, a2 = solve2(s.m11, s.m12, s.m22, b1t - s.h1, b2t - s.h2)
     return b1t, b2t, boxes
 
 
 @njit(cache=True)
-def _branch_and_bound(P, q1, q2, dq1, dq2, m11, m12, m22, base1, base2, cq, cv,
-                      lo1, hi1, lo2, hi2, wt1, wt2, found, b1, b2, best, boxes):
+def _branch_and_bound(P, s, cq, cv, lo1, hi1, lo2, hi2, wt1, wt2, found, b1, b2, best, boxes):
     """Best-first branch-and-bound over boxes of the next Euler velocity (paper §IV-B),
     ordered by the objective's exact lower bound; returns the incumbent."""
     budget = int(P[P_BUDGET])
@@ -547,8 +610,7 @@ def _branch_and_bound(P, q1, q2, dq1, dq2, m11, m12, m22, base1, base2, cq, cv,
         n -= 1
         L1[k], H1[k], L2[k], H2[k], LB[k] = L1[n], H1[n], L2[n], H2[n], LB[n]
         boxes += 1
-        f = certify_box(P, q1, q2, dq1, dq2, m11, m12, m22, base1, base2,
-                        l1, u1, l2, u2, cq, cv)
+        f = certify_box(P, s, l1, u1, l2, u2, cq, cv)
         c1 = _clip(wt1, l1, u1)
         c2 = _clip(wt2, l2, u2)
         if f == -1:
@@ -556,8 +618,7 @@ def _branch_and_bound(P, q1, q2, dq1, dq2, m11, m12, m22, base1, base2, cq, cv,
         if f == 0 and (l1 < u1 or l2 < u2):
             # The box's best point is the most it can offer: certify that point alone.
             boxes += 1
-            if certify_box(P, q1, q2, dq1, dq2, m11, m12, m22, base1, base2,
-                           c1, c1, c2, c2, cq, cv) == 1:
+            if certify_box(P, s, c1, c1, c2, c2, cq, cv) == 1:
                 f = 1
         if f == 1:
             if lbk < best:
@@ -574,8 +635,7 @@ def _branch_and_bound(P, q1, q2, dq1, dq2, m11, m12, m22, base1, base2, cq, cv,
             else:
                 m = 0.5 * (l2 + u2)
                 c1l, c1h, c2l, c2h = (l1, u1, l2, m) if half == 0 else (l1, u1, m, u2)
-            c1l, c1h, c2l, c2h, ok = contract_torque(P, m11, m12, m22, base1, base2,
-                                                     c1l, c1h, c2l, c2h)
+            c1l, c1h, c2l, c2h, ok = contract_torque(P, s, c1l, c1h, c2l, c2h)
             if ok:
                 L1[n], H1[n], L2[n], H2[n] = c1l, c1h, c2l, c2h
                 LB[n] = _lb(wt1, wt2, c1l, c1h, c2l, c2h)
@@ -584,15 +644,15 @@ def _branch_and_bound(P, q1, q2, dq1, dq2, m11, m12, m22, base1, base2, cq, cv,
 
 
 @njit(cache=True)
-def _refine(P, q1, q2, dq1, dq2, m11, m12, m22, base1, base2, cq, cv, g1, g2, b1, b2, boxes):
+def _refine(P, s, cq, cv, g1, g2, b1, b2, boxes):
     """Push each coordinate of the incumbent toward its (Q0-clipped) target by point
     bisection: boxes explore the certified set at ε, but a point certificate is cheap and
     exact in w, and a deterministic end point keeps the torque from jittering."""
-    r1_ = b1
-    r2_ = b2
+    r1 = b1
+    r2 = b2
     for sweep in range(2):
         for i in range(2):
-            cur = r1_ if i == 0 else r2_
+            cur = r1 if i == 0 else r2
             goal = g1 if i == 0 else g2
             if cur == goal:
                 continue
@@ -600,49 +660,48 @@ def _refine(P, q1, q2, dq1, dq2, m11, m12, m22, base1, base2, cq, cv, g1, g2, b1
             thi = goal
             for it in range(int(P[P_REFINE])):
                 c = goal if it == 0 else 0.5 * (tlo + thi)
-                c1 = c if i == 0 else r1_
-                c2 = c if i == 1 else r2_
+                c1 = c if i == 0 else r1
+                c2 = c if i == 1 else r2
                 boxes += 1
-                if certify_box(P, q1, q2, dq1, dq2, m11, m12, m22, base1, base2,
-                               c1, c1, c2, c2, cq, cv) == 1:
+                if certify_box(P, s, c1, c1, c2, c2, cq, cv) == 1:
                     tlo = c
                     if it == 0:
                         break
                 else:
                     thi = c
             if i == 0:
-                r1_ = tlo
+                r1 = tlo
             else:
-                r2_ = tlo
-    return r1_, r2_, boxes
+                r2 = tlo
+    return r1, r2, boxes
 
 
 @njit(cache=True)
 def guard_step(P, q1, q2, dq1, dq2, r, tn1, tn2, use_tn, shift, pu1, pu2, timing):
     """Clamp the measurement, form the nominal torque, run :func:`guard_kernel`.
 
-    ``r`` holds the reference at t: ``[q1, q2, dq1, dq2, ddq1, ddq2, q1_next, q2_next]``;
+    ``r`` holds the reference at t (fields :data:`guard.layout.REF_FIELDS`);
     ``shift`` [s] extrapolates it when the state was predicted ahead (actuation delay).
     Returns ``(tau1, tau2, mode, boxes, tau1_raw, tau2_raw)``.
     """
     mh = P[P_MHARD]
     q1 = _clip(q1, P[P_QMIN1] + mh, P[P_QMAX1] - mh)
-    q2 = _clip(q2, P[P_QMIN1 + 2] + mh, P[P_QMAX1 + 2] - mh)
+    q2 = _clip(q2, P[P_QMIN2] + mh, P[P_QMAX2] - mh)
     dq1 = _clip(dq1, -P[P_VMAX1], P[P_VMAX1])
-    dq2 = _clip(dq2, -P[P_VMAX1 + 1], P[P_VMAX1 + 1])
+    dq2 = _clip(dq2, -P[P_VMAX2], P[P_VMAX2])
     s = shift
-    dt = P[P_DT]
+    sn = s + P[P_DT]
     if s == 0.0:
-        qn1, qn2 = r[6], r[7]
+        qn1, qn2 = r[R_QN1], r[R_QN2]
     else:
-        sn = s + dt
-        qn1 = r[0] + r[2] * sn + 0.5 * r[4] * sn * sn
-        qn2 = r[1] + r[3] * sn + 0.5 * r[5] * sn * sn
+        qn1 = r[R_Q1] + r[R_DQ1] * sn + 0.5 * r[R_DDQ1] * sn * sn
+        qn2 = r[R_Q2] + r[R_DQ2] * sn + 0.5 * r[R_DDQ2] * sn * sn
     if not use_tn:
         tn1, tn2 = computed_torque(P, q1, q2, dq1, dq2,
-                                   r[0] + r[2] * s + 0.5 * r[4] * s * s,
-                                   r[1] + r[3] * s + 0.5 * r[5] * s * s,
-                                   r[2] + r[4] * s, r[3] + r[5] * s, r[4], r[5])
+                                   r[R_Q1] + r[R_DQ1] * s + 0.5 * r[R_DDQ1] * s * s,
+                                   r[R_Q2] + r[R_DQ2] * s + 0.5 * r[R_DDQ2] * s * s,
+                                   r[R_DQ1] + r[R_DDQ1] * s, r[R_DQ2] + r[R_DDQ2] * s,
+                                   r[R_DDQ1], r[R_DDQ2])
     t1, t2, mode, boxes, _, _ = guard_kernel(P, q1, q2, dq1, dq2, tn1, tn2, qn1, qn2,
                                              pu1, pu2, timing)
     if mode == MODE_NOMINAL:

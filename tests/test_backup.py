@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from guard import PAPER_ARM, PAPER_HIGH, PAPER_LOW, Limits
-from guard import certificate as C
+from guard import layout as C
 from guard.backup import backup_accel, backup_torque, fallback_torque, pick_accel, rollout
 from guard.dynamics import bias, mass_matrix, zoh_step
 from guard.guard import max_acceleration, param_vector

@@ -6,7 +6,8 @@ import pytest
 
 from bench.methods import METHODS, make_method
 from guard import PAPER_ARM, PAPER_HIGH, Command, Limits, Mode, Reference, State
-from guard.certificate import P_SAMPLES, certify_state, sampled_point
+from guard.certificate import certify_state, sampled_point
+from guard.layout import P_SAMPLES
 from guard.dynamics import TwoLinkArm, zoh_step
 
 from helpers import path_params, dense_path_torque

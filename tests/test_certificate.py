@@ -8,6 +8,7 @@ from hypothesis import given, settings, strategies as st
 from guard import PAPER_ARM, PAPER_HIGH, PAPER_LOW, ArmParams, IntervalGuard, Limits
 from guard.certificate import certify_state, path_torque
 from guard.dynamics import TwoLinkArm
+from guard.layout import P_DEPTH, P_MHARD, P_QMAX, P_QMIN
 
 from helpers import path_params, plant_stop, dense_path_torque
 
@@ -17,7 +18,7 @@ ARMS = {"horizontal": PAPER_ARM, "vertical": ArmParams.rods(4.185, 2.854, 0.1605
 def _P(arm, limits, dt=1e-3, depth=6):
     g = IntervalGuard(arm, limits, dt)
     P = g.P.copy()
-    P[18] = depth
+    P[P_DEPTH] = depth
     return P
 
 
@@ -44,7 +45,7 @@ def _random_states(P, n, seed):
     for _ in range(n):
         side = rng.choice([-1.0, 1.0], 2)
         e = 10 ** rng.uniform(-3.5, -0.3, 2)
-        lim = np.where(side > 0, [P[6], P[8]], [P[5], P[7]])
+        lim = np.where(side > 0, P[list(P_QMAX)], P[list(P_QMIN)])
         q = lim - side * e
         v = side * 3.0 * rng.uniform(0, 1, 2) ** 2 * (rng.uniform(0, 1, 2) < 0.9)
         out.append((q, v))
@@ -97,7 +98,7 @@ def test_infeasible_boxes_have_no_valid_point(limits):
             qq = rng.uniform(box[0:4:2], box[1:4:2])
             vv = rng.uniform(box[4::2], box[5::2])
             tgt, e, lam = path_params(P, qq, vv)
-            lo, hi = np.array([P[5], P[7]]) + P[15], np.array([P[6], P[8]]) - P[15]
+            lo, hi = P[list(P_QMIN)] + P[P_MHARD], P[list(P_QMAX)] - P[P_MHARD]
             bad_pos = np.any(qq > hi) or np.any(qq < lo) or np.any(np.abs(vv) > np.array(limits.v_max))
             past_target = np.any((np.sign(vv) * (tgt - qq) < 0) & (vv != 0))
             if bad_pos or past_target:

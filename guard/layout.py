@@ -1,0 +1,85 @@
+"""The one layout of the vectors the numba kernels share (docs/design.md §2–4).
+
+Kernels take plain float64 arrays (a numba call with a record or a class costs more
+than the work of a mode-0 step), so the fields are addressed by index. Each index is
+defined here once, by name, in table order; per-joint fields also come as pairs
+(``P_QMIN[i]``) so that no kernel computes an offset. ``tests/test_project.py`` checks
+that the tables are complete and that no module indexes the vectors by number.
+
+``P`` — the parameter vector built by :func:`guard.guard.param_vector`. It starts with the
+model vector of :meth:`guard.params.ArmParams.model_vector`, so the dynamics kernels take
+``P`` directly.
+
+``r`` — the reference vector of :func:`guard.search.guard_step`.
+"""
+from __future__ import annotations
+
+#: ``(name, meaning)`` of each field of ``P``, in order; the index of ``name`` is ``P_<name>``.
+PARAM_FIELDS = (
+    ("A", "inertia coefficient a = I1 + I2 + m1 lc1² + m2 (l1² + lc2²) [kg·m²]"),
+    ("B", "inertia coefficient b = m2 l1 lc2 [kg·m²]"),
+    ("D", "inertia coefficient d = I2 + m2 lc2² [kg·m²]"),
+    ("G1", "gravity coefficient g (m1 lc1 + m2 l1) [N·m]"),
+    ("G2", "gravity coefficient g m2 lc2 [N·m]"),
+    ("QMIN1", "lower position limit of joint 1 [rad]"),
+    ("QMAX1", "upper position limit of joint 1 [rad]"),
+    ("QMIN2", "lower position limit of joint 2 [rad]"),
+    ("QMAX2", "upper position limit of joint 2 [rad]"),
+    ("VMAX1", "speed limit of joint 1 [rad/s]"),
+    ("VMAX2", "speed limit of joint 2 [rad/s]"),
+    ("TMAX1", "torque limit of joint 1 [N·m]"),
+    ("TMAX2", "torque limit of joint 2 [N·m]"),
+    ("DT", "control period δt [s]"),
+    ("EPS", "smallest box width of the branch-and-bound [rad/s]"),
+    ("MHARD", "hard position margin [rad]"),
+    ("MSTOP", "extra margin of the stopping target [rad]"),
+    ("BUDGET", "box budget of one branch-and-bound call"),
+    ("DEPTH", "bisection depth of ρ in one certificate"),
+    ("NSUB", "RK4 sub-steps per control period"),
+    ("KP", "proportional gain of the computed-torque law [1/s²]"),
+    ("KV", "derivative gain of the computed-torque law [1/s]"),
+    ("OBJ", "objective: 0 nearest the nominal velocity, 1 the paper's eq 30"),
+    ("REFINE", "bisection steps refining the chosen velocity"),
+    # > 0 replaces the interval enclosure by checks at that many sampled points of the
+    # path: the paper's foil (baselines.sampled), sharing everything else with the guard.
+    ("SAMPLES", "sampled points per stopping path (0: interval enclosure)"),
+    ("MGRID", "position margin on the integration grid, margin + a_max h²/8 [rad]"),
+    ("CBRAKE", "braking cap c of the backup plan (fraction of the speed per step)"),
+    ("VREST", "speed the backup plan counts as rest [rad/s]"),
+    ("HSTEPS", "horizon of the backup plan's rollout [steps]"),
+    ("LSITER", "bisection steps of the line search from backup to goal torque"),
+    # 0: accept on the stopping-path certificate of the next state alone (the paper's foil).
+    ("ROLLOUT", "1: accept only when the backup plan from the next state is safe"),
+    # Robustness of the chain to the plant integrating a little differently (§4.4).
+    ("MSLACK", "extra margin a new action must clear beyond the backup's [rad]"),
+)
+P_SIZE = len(PARAM_FIELDS)
+(P_A, P_B, P_D, P_G1, P_G2,
+ P_QMIN1, P_QMAX1, P_QMIN2, P_QMAX2,
+ P_VMAX1, P_VMAX2, P_TMAX1, P_TMAX2,
+ P_DT, P_EPS, P_MHARD, P_MSTOP,
+ P_BUDGET, P_DEPTH, P_NSUB,
+ P_KP, P_KV, P_OBJ, P_REFINE,
+ P_SAMPLES,
+ P_MGRID, P_CBRAKE, P_VREST, P_HSTEPS,
+ P_LSITER, P_ROLLOUT, P_MSLACK) = range(P_SIZE)
+
+#: Per-joint fields as pairs, indexed by joint (0 or 1).
+P_QMIN = (P_QMIN1, P_QMIN2)
+P_QMAX = (P_QMAX1, P_QMAX2)
+P_VMAX = (P_VMAX1, P_VMAX2)
+P_TMAX = (P_TMAX1, P_TMAX2)
+
+#: ``(name, meaning)`` of each field of ``r``, the reference at time t.
+REF_FIELDS = (
+    ("Q1", "reference angle of joint 1 [rad]"),
+    ("Q2", "reference angle of joint 2 [rad]"),
+    ("DQ1", "reference speed of joint 1 [rad/s]"),
+    ("DQ2", "reference speed of joint 2 [rad/s]"),
+    ("DDQ1", "reference acceleration of joint 1 [rad/s²]"),
+    ("DDQ2", "reference acceleration of joint 2 [rad/s²]"),
+    ("QN1", "reference angle of joint 1 at t + δt [rad] (the paper's eq 30)"),
+    ("QN2", "reference angle of joint 2 at t + δt [rad]"),
+)
+R_SIZE = len(REF_FIELDS)
+R_Q1, R_Q2, R_DQ1, R_DQ2, R_DDQ1, R_DDQ2, R_QN1, R_QN2 = range(R_SIZE)
