@@ -46,7 +46,7 @@ def cmd_simulate(a) -> int:
     if a.guard not in METHODS:
         raise CLIError(f"--guard: unknown guard {a.guard!r}; choose from {sorted(METHODS)}")
     sc = get_scenario(a.scenario, a.dt, a.scenarios_file)
-    res = run(sc, a.guard, via=a.via)
+    res = run(sc, a.guard, via=a.via, fmu_dir=a.fmu_dir)
     out = Path(a.out or f"out/{sc.name}_{a.guard}_{a.via}.csv")
     out.parent.mkdir(parents=True, exist_ok=True)
     res.trace.to_csv(out)
@@ -61,14 +61,14 @@ def cmd_simulate(a) -> int:
 
 def cmd_build(a) -> int:
     from fmu_src.build import build_all
-    for p in build_all(Path(a.dest)):
+    for p in build_all(a.dest):
         print(f"built {p}")
     return 0
 
 
 def cmd_check(a) -> int:
     from fmu_src.check import check_all
-    problems = check_all(Path(a.dest))
+    problems = check_all(a.dest)
     for p in problems:
         print(f"PROBLEM: {p}")
     print("check: ok" if not problems else f"check: {len(problems)} problem(s)")
@@ -135,6 +135,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--dt", type=_positive_float("--dt"), default=None, help="control period [s]")
     s.add_argument("--via", choices=["python", "fmu"], default="python",
                    help="run in Python (default) or through the three FMUs in fmpy")
+    s.add_argument("--fmu-dir", default=None,
+                   help="FMU folder of --via fmu (default as for build)")
     s.add_argument("--out", default=None, help="CSV path (figures beside it)")
     s.add_argument("--no-figures", action="store_true", help="write the CSV only")
     s.add_argument("--scenarios-file", default=None,
@@ -143,7 +145,8 @@ def build_parser() -> argparse.ArgumentParser:
     for name, func, hlp in (("build", cmd_build, "build the FMUs and the SSP"),
                             ("check", cmd_check, "validate the FMUs and smoke-simulate them")):
         s = sub.add_parser(name, help=hlp)
-        s.add_argument("--dest", default="dist/fmu", help="FMU folder (default dist/fmu)")
+        s.add_argument("--dest", default=None,
+                       help="FMU folder (default $ARMGUARD_FMU_DIR, else dist/fmu in the project)")
         s.set_defaults(func=func)
     s = sub.add_parser("bench", help="every guard × scenario, in parallel")
     s.add_argument("--scenarios", nargs="+", default=None,

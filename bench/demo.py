@@ -40,7 +40,8 @@ def demo(jobs=None, out=Path("reports"), quick=False) -> int:
     from .report import build_report, headline_rows
 
     t0 = time.perf_counter()
-    fmu_dir = Path("dist/fmu")
+    from fmu_src import fmu_dir as default_fmu_dir
+    fmu_dir = default_fmu_dir()
     print("[1/4] building FMUs and the SSP ...", flush=True)
     for p in build_all(fmu_dir):
         print(f"      {p}")

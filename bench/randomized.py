@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from guard.layout import P_A, P_B, P_D, P_G1, P_G2
 from guard.params import ArmParams, Limits
 from guard.reference import make_reference
 
@@ -56,87 +57,121 @@ def entry_from_unit(x, t_end: float = 3.0, masters=("gauss-seidel",), dts=DTS) -
     """
     x = np.clip(np.asarray(x, float), 0.0, 1.0 - 1e-12)
     d = dict(zip(DIMS, x))
+    arm = _arm(d)
+    limits = _limits(d, arm)
+    dt = dts[min(int(d["dt"] * len(dts)), len(dts) - 1)]
+    master = masters[min(int(d["master"] * len(masters)), len(masters) - 1)]
+    prof = PROFILE_NAMES[min(int(d["profile"] * len(PROFILE_NAMES)), len(PROFILE_NAMES) - 1)]
+    ref = _PROFILES[prof]([d[f"shape{i}"] for i in range(1, 7)], limits, t_end)
+    q0, dq0 = _start(d, arm, limits, dt, master, make_reference(**ref))
+    return {"description": f"randomized: {prof}, g = {arm.g:g}, {master}",
+            "arm": {k: getattr(arm, k) for k in ("m1", "m2", "l1", "l2", "lc1", "lc2", "I1", "I2", "g")},
+            "limits": {"q_min": list(limits.q_min), "q_max": list(limits.q_max),
+                       "v_max": list(limits.v_max), "tau_max": list(limits.tau_max)},
+            "reference": ref, "dt": dt, "t_end": t_end, "q0": [_r(v, 12) for v in q0],
+            "dq0": [_r(v, 12) for v in dq0], "master": master}
+
+
+def _arm(d) -> ArmParams:
     m1, m2 = _lerp(d["m1"], 0.3, 6.0), _lerp(d["m2"], 0.3, 4.0)
     l1, l2 = _lerp(d["l1"], 0.1, 0.6), _lerp(d["l2"], 0.1, 0.6)
     lc1, lc2 = l1 * _lerp(d["lc1_frac"], 0.3, 0.7), l2 * _lerp(d["lc2_frac"], 0.3, 0.7)
     I1, I2 = m1 * l1 ** 2 * _lerp(d["I1_coef"], 0.02, 0.12), m2 * l2 ** 2 * _lerp(d["I2_coef"], 0.02, 0.12)
     g = 9.81 if d["gravity"] >= 0.5 else 0.0
-    arm = ArmParams(_r(m1), _r(m2), _r(l1), _r(l2), _r(lc1), _r(lc2), _r(I1), _r(I2), g)
+    return ArmParams(_r(m1), _r(m2), _r(l1), _r(l2), _r(lc1), _r(lc2), _r(I1), _r(I2), g)
+
+
+def _limits(d, arm: ArmParams) -> Limits:
+    """Limits, with torque limits that reach the drawn accelerations plus 1.5× gravity."""
     mv = arm.model_vector()
     qmin = (_r(_lerp(d["q1_min"], -2.8, -0.3)), _r(_lerp(d["q2_min"], -2.8, -0.3)))
     qmax = (_r(_lerp(d["q1_max"], 0.3, 2.8)), _r(_lerp(d["q2_max"], 0.3, 2.8)))
     vmax = (_r(_lerp(d["v1_max"], 1.0, 5.0)), _r(_lerp(d["v2_max"], 1.0, 5.0)))
     acc = (_loglerp(d["acc1"], 1.0, 80.0), _loglerp(d["acc2"], 1.0, 80.0))
-    m11_max = mv[0] + 2 * abs(mv[1])
-    grav = (abs(mv[3]) + abs(mv[4]), abs(mv[4]))
-    tau = (_r(acc[0] * m11_max + 1.5 * grav[0], 4), _r(acc[1] * mv[2] + 1.5 * grav[1], 4))
-    dt = dts[min(int(d["dt"] * len(dts)), len(dts) - 1)]
-    master = masters[min(int(d["master"] * len(masters)), len(masters) - 1)]
-    prof = PROFILE_NAMES[min(int(d["profile"] * len(PROFILE_NAMES)), len(PROFILE_NAMES) - 1)]
-    s = [d[f"shape{i}"] for i in range(1, 7)]
-    c = [(qmin[i] + qmax[i]) / 2 for i in range(2)]
-    half = [(qmax[i] - qmin[i]) / 2 for i in range(2)]
-    if prof == "sine":
-        amp = [half[i] * _lerp(s[i], 0.6, 1.6) for i in range(2)]
-        fmax = [0.95 * vmax[i] / (2 * math.pi * amp[i]) for i in range(2)]
-        ref = {"profile": "sine", "offset": [_r(v) for v in c], "amplitude": [_r(v) for v in amp],
-               "freq": [_r(fmax[i] * _lerp(s[2 + i], 0.2, 1.0)) for i in range(2)],
-               "phase": [_r(_lerp(s[4], 0, 2 * math.pi)), _r(_lerp(s[5], 0, 2 * math.pi))]}
-    elif prof == "multisine":
-        amp = _lerp(s[0], 0.8, 1.5) * max(max(abs(v) for v in qmin), max(abs(v) for v in qmax))
-        # the profile draws frequencies from [0.1, f_max] Hz: keep f_max >= 0.15 Hz
-        amp = min(amp, 0.95 * min(vmax) / (2 * math.pi * 0.15))
-        ref = {"profile": "multisine", "seed": int(s[1] * 1e6), "amplitude": _r(amp),
-               "f_max": _r(0.95 * min(vmax) / (2 * math.pi * amp))}
-    elif prof == "ramp":
-        q0 = [_lerp(s[i], qmin[i] + 0.1 * half[i], qmax[i] - 0.1 * half[i]) for i in range(2)]
-        rate = [(1 if s[2 + i] >= 0.5 else -1) * vmax[i] * _lerp(abs(2 * s[2 + i] - 1), 0.2, 0.95)
-                for i in range(2)]
-        ref = {"profile": "ramp", "q0": [_r(v) for v in q0], "rate": [_r(v) for v in rate],
-               "t_hold": _r(_lerp(s[4], 0.5, t_end))}
-    elif prof == "paper":
-        t_sw = _lerp(s[4], 0.4, 0.7 * t_end)
-        q0 = [_lerp(s[i], qmin[i] + 0.1 * half[i], c[i]) for i in range(2)]
-        rate1 = [min(0.95 * vmax[i], _lerp(s[2 + i], 1.0, 1.6) * (qmax[i] - q0[i]) / t_sw)
-                 for i in range(2)]
-        qsw = [q0[i] + rate1[i] * t_sw for i in range(2)]
-        rate2 = [-vmax[i] * _lerp(s[5], 0.05, 0.5) for i in range(2)]
-        ref = {"profile": "paper", "q0": [_r(v) for v in q0], "rate1": [_r(v) for v in rate1],
-               "q_switch": [_r(v) for v in qsw], "rate2": [_r(v) for v in rate2],
-               "t_switch": _r(t_sw)}
-    else:
-        rng = np.random.default_rng(int(s[0] * 1e6))
-        lv = [[_r(float(rng.uniform(qmin[i] - 0.6, qmax[i] + 0.6))) for _ in range(4)]
-              for i in range(2)]
-        ref = {"profile": "steps", "levels1": lv[0], "levels2": lv[1],
-               "period": _r(_lerp(s[1], 0.2, 1.0))}
-    refobj = make_reference(**ref)
+    m11_max = mv[P_A] + 2 * abs(mv[P_B])
+    grav = (abs(mv[P_G1]) + abs(mv[P_G2]), abs(mv[P_G2]))
+    tau = (_r(acc[0] * m11_max + 1.5 * grav[0], 4), _r(acc[1] * mv[P_D] + 1.5 * grav[1], 4))
+    return Limits(qmin, qmax, vmax, tau)
+
+
+def _centre_half(lim: Limits):
+    return ([(lim.q_min[i] + lim.q_max[i]) / 2 for i in range(2)],
+            [(lim.q_max[i] - lim.q_min[i]) / 2 for i in range(2)])
+
+
+def _ref_sine(s, lim: Limits, t_end):
+    c, half = _centre_half(lim)
+    amp = [half[i] * _lerp(s[i], 0.6, 1.6) for i in range(2)]
+    fmax = [0.95 * lim.v_max[i] / (2 * math.pi * amp[i]) for i in range(2)]
+    return {"profile": "sine", "offset": [_r(v) for v in c], "amplitude": [_r(v) for v in amp],
+            "freq": [_r(fmax[i] * _lerp(s[2 + i], 0.2, 1.0)) for i in range(2)],
+            "phase": [_r(_lerp(s[4], 0, 2 * math.pi)), _r(_lerp(s[5], 0, 2 * math.pi))]}
+
+
+def _ref_multisine(s, lim: Limits, t_end):
+    amp = _lerp(s[0], 0.8, 1.5) * max(max(abs(v) for v in lim.q_min), max(abs(v) for v in lim.q_max))
+    # the profile draws frequencies from [0.1, f_max] Hz: keep f_max >= 0.15 Hz
+    amp = min(amp, 0.95 * min(lim.v_max) / (2 * math.pi * 0.15))
+    return {"profile": "multisine", "seed": int(s[1] * 1e6), "amplitude": _r(amp),
+            "f_max": _r(0.95 * min(lim.v_max) / (2 * math.pi * amp))}
+
+
+def _ref_ramp(s, lim: Limits, t_end):
+    _, half = _centre_half(lim)
+    q0 = [_lerp(s[i], lim.q_min[i] + 0.1 * half[i], lim.q_max[i] - 0.1 * half[i]) for i in range(2)]
+    rate = [(1 if s[2 + i] >= 0.5 else -1) * lim.v_max[i] * _lerp(abs(2 * s[2 + i] - 1), 0.2, 0.95)
+            for i in range(2)]
+    return {"profile": "ramp", "q0": [_r(v) for v in q0], "rate": [_r(v) for v in rate],
+            "t_hold": _r(_lerp(s[4], 0.5, t_end))}
+
+
+def _ref_paper(s, lim: Limits, t_end):
+    c, half = _centre_half(lim)
+    t_sw = _lerp(s[4], 0.4, 0.7 * t_end)
+    q0 = [_lerp(s[i], lim.q_min[i] + 0.1 * half[i], c[i]) for i in range(2)]
+    rate1 = [min(0.95 * lim.v_max[i], _lerp(s[2 + i], 1.0, 1.6) * (lim.q_max[i] - q0[i]) / t_sw)
+             for i in range(2)]
+    qsw = [q0[i] + rate1[i] * t_sw for i in range(2)]
+    rate2 = [-lim.v_max[i] * _lerp(s[5], 0.05, 0.5) for i in range(2)]
+    return {"profile": "paper", "q0": [_r(v) for v in q0], "rate1": [_r(v) for v in rate1],
+            "q_switch": [_r(v) for v in qsw], "rate2": [_r(v) for v in rate2],
+            "t_switch": _r(t_sw)}
+
+
+def _ref_steps(s, lim: Limits, t_end):
+    rng = np.random.default_rng(int(s[0] * 1e6))
+    lv = [[_r(float(rng.uniform(lim.q_min[i] - 0.6, lim.q_max[i] + 0.6))) for _ in range(4)]
+          for i in range(2)]
+    return {"profile": "steps", "levels1": lv[0], "levels2": lv[1],
+            "period": _r(_lerp(s[1], 0.2, 1.0))}
+
+
+#: Reference table of each profile from the six shape coordinates, the limits and t_end.
+_PROFILES = {"sine": _ref_sine, "multisine": _ref_multisine, "ramp": _ref_ramp,
+             "paper": _ref_paper, "steps": _ref_steps}
+
+
+def _start(d, arm, lim: Limits, dt, master, refobj):
+    """Initial state: on the reference when that is inside, slow and stoppable, else at rest."""
     r0 = refobj(0.0)
-    on_ref = (d["start"] < 0.5 and all(qmin[i] + 0.01 < r0[0][i] < qmax[i] - 0.01 for i in range(2))
-              and all(abs(r0[1][i]) < 0.95 * vmax[i] for i in range(2))
-              and stoppable(arm, Limits(qmin, qmax, vmax, tau), dt, r0[0], r0[1]))
+    on_ref = (d["start"] < 0.5
+              and all(lim.q_min[i] + 0.01 < r0[0][i] < lim.q_max[i] - 0.01 for i in range(2))
+              and all(abs(r0[1][i]) < 0.95 * lim.v_max[i] for i in range(2))
+              and stoppable(arm, lim, dt, r0[0], r0[1]))
     if on_ref:
-        q0, dq0 = [float(v) for v in r0[0]], [float(v) for v in r0[1]]
-    else:
-        # At rest. Under a Jacobi master the plant holds its start torque (0) over the first
-        # step, which no guard controls: a vertical arm at 20 ms can fall too far in it. Such
-        # a start is infeasible for any guard, so another rest posture is drawn (seeded by x).
-        lim = Limits(qmin, qmax, vmax, tau)
-        lag = 1 if master == "jacobi" else 0
-        u = [d["q0_1"], d["q0_2"]]
-        rng = np.random.default_rng(int(d["q0_1"] * 1e9) + int(d["q0_2"] * 1e6))
-        for _ in range(50):
-            q0 = [_lerp(u[i], qmin[i] + 0.01, qmax[i] - 0.01) for i in range(2)]
-            if stoppable(arm, lim, dt, q0, (0.0, 0.0), lags=(lag,)):
-                break
-            u = list(rng.random(2))
-        dq0 = [0.0, 0.0]
-    return {"description": f"randomized: {prof}, g = {g:g}, {master}",
-            "arm": {k: getattr(arm, k) for k in ("m1", "m2", "l1", "l2", "lc1", "lc2", "I1", "I2", "g")},
-            "limits": {"q_min": list(qmin), "q_max": list(qmax), "v_max": list(vmax),
-                       "tau_max": list(tau)},
-            "reference": ref, "dt": dt, "t_end": t_end, "q0": [_r(v, 12) for v in q0],
-            "dq0": [_r(v, 12) for v in dq0], "master": master}
+        return [float(v) for v in r0[0]], [float(v) for v in r0[1]]
+    # At rest. Under a Jacobi master the plant holds its start torque (0) over the first
+    # step, which no guard controls: a vertical arm at 20 ms can fall too far in it. Such
+    # a start is infeasible for any guard, so another rest posture is drawn (seeded by x).
+    lag = 1 if master == "jacobi" else 0
+    u = [d["q0_1"], d["q0_2"]]
+    rng = np.random.default_rng(int(d["q0_1"] * 1e9) + int(d["q0_2"] * 1e6))
+    for _ in range(50):
+        q0 = [_lerp(u[i], lim.q_min[i] + 0.01, lim.q_max[i] - 0.01) for i in range(2)]
+        if stoppable(arm, lim, dt, q0, (0.0, 0.0), lags=(lag,)):
+            break
+        u = list(rng.random(2))
+    return q0, [0.0, 0.0]
 
 
 def stoppable(arm, limits, dt, q, dq, lags=(0, 1)) -> bool:

@@ -13,6 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
+from guard.params import GuardParams
+
 from .figures import _plt, save
 
 __all__ = ["build_report", "headline_rows", "load_results"]
@@ -286,7 +288,7 @@ ASSUMPTIONS = """\
   scenario says otherwise. Integrated with RK4 sub-steps of ≤ 0.1 ms under a zero-order-hold
   torque clipped to the actuator limits; violations are measured on the sub-step grid.
 - Control period δt = 1 ms unless stated; Gauss–Seidel (the torque computed at t acts over
-  [t, t+δt]). All methods share the computed-torque law (kp = 400 1/s², kv = 40 1/s,
+  [t, t+δt]). All methods share the computed-torque law (kp = {kp:g} 1/s², kv = {kv:g} 1/s,
   critically damped, checked with `control.damp`) and the same model (exact, except the
   `mismatch` scenario, where the plant is 5 % heavier; the certificate then proves nothing).
 - Per-step times are wall-clock around each method's `step()` call in Python, measured in
@@ -295,7 +297,7 @@ ASSUMPTIONS = """\
 - Chatter counts torque sign changes per second (each joint, ignoring |τ| below 1 % of τ_max).
 - The certificate assumes the measured state is the true one. Measurement noise (the `noise`
   scenario) is outside what it proves: there every method, the guard included, violates.
-- The cvxpy QP (`qp`, ~3.4 ms per step) runs at each scenario's first control period only;
+- The cvxpy QP (`qp`, the slowest method per step) runs at each scenario's first control period only;
   `qp-direct` (the same QP through OSQP) covers the δt sweeps and the weight sweep.
 - `sampled` is the guard with the interval enclosure replaced by sampling (3 points of each
   velocity box, N = 5 points of each stopping path) and accepting on that alone, as the paper
@@ -304,19 +306,62 @@ ASSUMPTIONS = """\
   rest inside the limits (docs/design.md §4), and by default certifies each torque both applied
   at once and one step late (§5); the library scenarios run Gauss–Seidel, the safety sweeps
   below both orderings.
-"""
+""".format(kp=GuardParams().kp, kv=GuardParams().kv_eff)
 
 
 def _img(p: Path) -> str:
     return "data:image/png;base64," + base64.b64encode(p.read_bytes()).decode()
 
 
-def build_report(out: Path = Path("reports"), valid_zone: bool = True) -> list[Path]:
-    out = Path(out)
-    recs = load_results(out)
+_CSS = ("body{font-family:system-ui,sans-serif;max-width:1150px;margin:1.5em auto;padding:0 1em;color:#222}"
+        "table{border-collapse:collapse;font-size:12px;margin:0.5em 0 1.5em}td,th{border:1px solid #ccc;"
+        "padding:2px 6px;text-align:right}th{background:#f0f0f0}td:first-child{text-align:left}"
+        "tr.bad td{background:#fde0dd}img{max-width:100%;border:1px solid #eee}figure{margin:1em 0}"
+        "figcaption{font-size:12px;color:#555}code{background:#f6f6f6}")
+
+
+class _Page:
+    """The report written once, in Markdown and HTML side by side."""
+
+    def __init__(self, title: str):
+        self.md = [f"# {title}", ""]
+        self.h = [f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title>"
+                  f"<style>{_CSS}</style></head><body>", f"<h1>{html.escape(title)}</h1>"]
+
+    def heading(self, level: int, text: str, note: str = "") -> None:
+        self.md += [f"{'#' * level} {text}" + (f" — {note}" if note else ""), ""]
+        self.h.append(f"<h{level}>{html.escape(text)}</h{level}>")
+        if note:
+            self.h.append(f"<p>{html.escape(note)}</p>")
+
+    def para(self, md: str, h: str | None = None) -> None:
+        """A paragraph; ``h`` is its HTML when it differs from the escaped Markdown."""
+        self.md += [md, ""]
+        self.h.append(f"<p>{h if h is not None else html.escape(md)}</p>")
+
+    def table(self, rows, extra=()) -> None:
+        self.md += [_table_md(rows, extra), ""]
+        self.h.append(_table_html(rows, extra))
+
+    def bullets(self, lines) -> None:
+        self.md += [f"- {line}" for line in lines] + [""]
+        self.h += ["<ul>", *[f"<li>{html.escape(line)}</li>" for line in lines], "</ul>"]
+
+    def figure(self, title: str, path: Path, caption: str) -> None:
+        self.md += [f"### {title}", "", f"![{title}](figures/{path.name})", "", caption, ""]
+        self.h.append(f"<figure><img src='{_img(path)}' alt='{html.escape(title)}'><figcaption>"
+                      f"{html.escape(title)}. {html.escape(caption)}</figcaption></figure>")
+
+    def write(self, out: Path) -> None:
+        (out / "README.md").write_text("\n".join(self.md))
+        (out / "index.html").write_text("\n".join(self.h + ["</body></html>"]))
+
+
+def _figures(out: Path, recs, valid_zone: bool):
+    """Every figure as ``(title, path, caption)``, and the valid-zone counts."""
     figdir = out / "figures"
     figdir.mkdir(parents=True, exist_ok=True)
-    figs = []  # (title, path, caption)
+    figs = []
     for sc in ("paper-high", "paper-low"):
         for p in _fig_paper(out, figdir, sc):
             figs.append((f"{sc}: {p.stem.split('_')[-1]}", p, ""))
@@ -333,103 +378,93 @@ def build_report(out: Path = Path("reports"), valid_zone: bool = True) -> list[P
                      ("QP weight sweep", _fig_weights(figdir, recs))):
         if p is not None:
             figs.append((title, p, ""))
+    return figs, vz_counts
 
-    fmu = json.loads((out / "fmu.json").read_text()) if (out / "fmu.json").exists() else None
-    scen = sorted({r["scenario"] for r in recs})
-    md = ["# armguard benchmark report", "",
-          "Generated by `armguard report` from `results.json` (every number below comes from it).", ""]
-    h = ["<!DOCTYPE html><html><head><meta charset='utf-8'><title>armguard report</title><style>",
-         "body{font-family:system-ui,sans-serif;max-width:1150px;margin:1.5em auto;padding:0 1em;color:#222}",
-         "table{border-collapse:collapse;font-size:12px;margin:0.5em 0 1.5em}td,th{border:1px solid #ccc;padding:2px 6px;text-align:right}",
-         "th{background:#f0f0f0}td:first-child{text-align:left}tr.bad td{background:#fde0dd}",
-         "img{max-width:100%;border:1px solid #eee}figure{margin:1em 0}figcaption{font-size:12px;color:#555}",
-         "code{background:#f6f6f6}</style></head><body>",
-         "<h1>armguard benchmark report</h1>",
-         "<p>Interval-analysis joint-limit guard (<code>interval</code>) against the methods people use "
-         "instead, on the same plant and runner. Rows with a limit violation are shaded red.</p>"]
+
+def _safety_line(e: dict) -> str:
+    """One entry of ``safety.json`` (a sweep or an attack) as a sentence."""
+    if e["kind"] == "sweep":
+        per = "; ".join(f"{k}: {v['n']} runs, {v['violations']} violations, "
+                        f"min clearance {v['min_clearance_rad']:.2e} rad"
+                        for k, v in e["per_dt"].items())
+        return (f"`{e['label']}` ({', '.join(e['masters'])}): {e['n']} scenarios, "
+                f"{e['violations']} violations, {e['fallback_steps']} fallback steps, "
+                f"smallest clearance {e['min_clearance_rad']:.2e} rad, slowest step "
+                f"{e['step_us_max'] / 1e3:.1f} ms. Per δt: {per}.")
+    return (f"`{e['label']}`: {e['tried']} scenarios ({e['t_end_s']:g} s each) in "
+            f"{e['wall_s']:.0f} s, {e['violations']} violations, {e['fallback_steps']} "
+            f"fallback steps, smallest clearance {e['min_clearance_rad']:.2e} rad "
+            f"(worst: {e['worst']['description']}, δt = {e['worst']['dt'] * 1e3:g} ms); "
+            f"worst scenarios in `{Path(e['scenarios_file']).name}`.")
+
+
+def _violation_note(rows) -> str:
+    bad = [f"{r['guard']} ({r['max_violation_rad']:.2g} rad)" for r in rows if r["max_violation_rad"] > 0]
+    return ("violated: " + ", ".join(bad)) if bad else "no method violated a limit"
+
+
+def _read_json(path: Path, default):
+    return json.loads(path.read_text()) if path.exists() else default
+
+
+def _section_tables(page: _Page, recs) -> None:
+    """Headlines, every scenario, the δt sweep and the QP weight sweep."""
     for sc in ("paper-high", "paper-low"):
         rows = headline_rows(recs, sc)
         if rows:
-            ex = _ratio_extra(rows)
-            md += [f"## Headline: {sc} at δt = 1 ms", "", _table_md(rows, ex), ""]
-            h += [f"<h2>Headline: {html.escape(sc)} at δt = 1 ms</h2>", _table_html(rows, ex)]
-    if fmu:
-        md += ["## Through the FMUs (fmpy)", ""]
-        h += ["<h2>Through the FMUs (fmpy)</h2><ul>"]
-        for k, v in fmu.items():
-            md.append(f"- {k}: {v}")
-            h.append(f"<li>{html.escape(k)}: {html.escape(str(v))}</li>")
-        h.append("</ul>")
-        md.append("")
-    safety = json.loads((out / "safety.json").read_text()) if (out / "safety.json").exists() else []
-    if safety:
-        md += ["## Safety sweeps and attack (interval guard, default parameters)", "",
-               "Written by `benchmarks/safety.py`. A violation here would be a bug to fix, not a "
-               "number to report: the guard is meant to have none.", ""]
-        h += ["<h2>Safety sweeps and attack (interval guard, default parameters)</h2>",
-              "<p>Written by <code>benchmarks/safety.py</code>.</p><ul>"]
-        for e in safety:
-            if e["kind"] == "sweep":
-                per = "; ".join(f"{k}: {v['n']} runs, {v['violations']} violations, "
-                                f"min clearance {v['min_clearance_rad']:.2e} rad"
-                                for k, v in e["per_dt"].items())
-                line = (f"`{e['label']}` ({', '.join(e['masters'])}): {e['n']} scenarios, "
-                        f"{e['violations']} violations, {e['fallback_steps']} fallback steps, "
-                        f"smallest clearance {e['min_clearance_rad']:.2e} rad, slowest step "
-                        f"{e['step_us_max'] / 1e3:.1f} ms. Per δt: {per}.")
-            else:
-                line = (f"`{e['label']}`: {e['tried']} scenarios ({e['t_end_s']:g} s each) in "
-                        f"{e['wall_s']:.0f} s, {e['violations']} violations, {e['fallback_steps']} "
-                        f"fallback steps, smallest clearance {e['min_clearance_rad']:.2e} rad "
-                        f"(worst: {e['worst']['description']}, δt = {e['worst']['dt'] * 1e3:g} ms); "
-                        f"worst scenarios in `{Path(e['scenarios_file']).name}`.")
-            md.append(f"- {line}")
-            h.append(f"<li>{html.escape(line)}</li>")
-        h.append("</ul>")
-        md.append("")
-    md += ["## Every scenario at its first control period", ""]
-    h += ["<h2>Every scenario at its first control period</h2>"]
-    for sc in scen:
-        dts = sorted({r["dt"] for r in recs if r["scenario"] == sc})
-        rows = headline_rows(recs, sc, dts[0])
-        viol = [r["guard"] for r in rows if r["max_violation_rad"] > 0]
-        note = ("violated: " + ", ".join(f"{r['guard']} ({r['max_violation_rad']:.2g} rad)"
-                                         for r in rows if r["max_violation_rad"] > 0)) if viol else "no method violated a limit"
-        md += [f"### {sc} (δt = {dts[0] * 1e3:g} ms) — {note}", "", _table_md(rows), ""]
-        h += [f"<h3>{html.escape(sc)} (δt = {dts[0] * 1e3:g} ms)</h3><p>{html.escape(note)}</p>", _table_html(rows)]
-    sweep = [r for r in recs if r["scenario"].startswith("paper-") and not r.get("variant") and r["dt"] > 1.5e-3]
+            page.heading(2, f"Headline: {sc} at δt = 1 ms")
+            page.table(rows, _ratio_extra(rows))
+    page.heading(2, "Every scenario at its first control period")
+    for sc in sorted({r["scenario"] for r in recs}):
+        dt = min(r["dt"] for r in recs if r["scenario"] == sc)
+        rows = headline_rows(recs, sc, dt)
+        page.heading(3, f"{sc} (δt = {dt * 1e3:g} ms)", _violation_note(rows))
+        page.table(rows)
+    sweep = [r for r in recs if r["scenario"].startswith("paper-") and not r.get("variant")
+             and r["dt"] > 1.5e-3]
     if sweep:
-        md += ["## Control-period sweep (paper scenarios)", ""]
-        h += ["<h2>Control-period sweep (paper scenarios)</h2>"]
+        page.heading(2, "Control-period sweep (paper scenarios)")
         for sc in ("paper-high", "paper-low"):
             for dt in sorted({r["dt"] for r in sweep if r["scenario"] == sc}):
-                rows = headline_rows(recs, sc, dt)
-                md += [f"### {sc} at δt = {dt * 1e3:g} ms", "", _table_md(rows), ""]
-                h += [f"<h3>{html.escape(sc)} at δt = {dt * 1e3:g} ms</h3>", _table_html(rows)]
+                page.heading(3, f"{sc} at δt = {dt * 1e3:g} ms")
+                page.table(headline_rows(recs, sc, dt))
     wrows = [r for r in recs if r.get("variant", "").startswith("w=")]
     if wrows:
-        md += ["## QP weight sweep", "", _table_md(sorted(wrows, key=lambda r: (r["scenario"], float(r["variant"][2:])))), ""]
-        h += ["<h2>QP weight sweep</h2>", _table_html(sorted(wrows, key=lambda r: (r["scenario"], float(r["variant"][2:]))))]
+        page.heading(2, "QP weight sweep")
+        page.table(sorted(wrows, key=lambda r: (r["scenario"], float(r["variant"][2:]))))
+
+
+def build_report(out: Path = Path("reports"), valid_zone: bool = True) -> list[Path]:
+    """Write ``index.html`` and ``README.md`` (and the figures) into ``out``."""
+    out = Path(out)
+    recs = load_results(out)
+    figs, vz_counts = _figures(out, recs, valid_zone)
+    page = _Page("armguard benchmark report")
+    page.para("Generated by `armguard report` from `results.json` (every number below comes "
+              "from it). Interval-analysis joint-limit guard (`interval`) against the methods "
+              "people use instead, on the same plant and runner. Rows with a limit violation "
+              "are shaded red in the HTML page.")
+    fmu = _read_json(out / "fmu.json", None)
+    if fmu:
+        page.heading(2, "Through the FMUs (fmpy)")
+        page.bullets([f"{k}: {v}" for k, v in fmu.items()])
+    safety = _read_json(out / "safety.json", [])
+    if safety:
+        page.heading(2, "Safety sweeps and attack (interval guard, default parameters)")
+        page.para("Written by `benchmarks/safety.py`. A violation here would be a bug to fix, "
+                  "not a number to report: the guard is meant to have none.")
+        page.bullets([_safety_line(e) for e in safety])
+    _section_tables(page, recs)
     if vz_counts:
-        md += ["## Valid zone: certificate vs sampling", ""]
-        h += ["<h2>Valid zone: certificate vs sampling</h2><ul>"]
-        for title, ni, nt, ns_bad, ni_bad, n in vz_counts:
-            line = (f"{title}: {n} states; truly valid {nt}; certified {ni} "
-                    f"(certified but invalid: {ni_bad}); sampling accepts {ns_bad} infeasible ones")
-            md.append(f"- {line}")
-            h.append(f"<li>{html.escape(line)}</li>")
-        h.append("</ul>")
-        md.append("")
-    md += ["## Figures", ""]
-    h.append("<h2>Figures</h2>")
+        page.heading(2, "Valid zone: certificate vs sampling")
+        page.bullets([f"{title}: {n} states; truly valid {nt}; certified {ni} (certified but "
+                      f"invalid: {ni_bad}); sampling accepts {ns_bad} infeasible ones"
+                      for title, ni, nt, ns_bad, ni_bad, n in vz_counts])
+    page.heading(2, "Figures")
     for title, p, cap in figs:
-        md += [f"### {title}", "", f"![{title}](figures/{p.name})", "", cap, ""]
-        h.append(f"<figure><img src='{_img(p)}' alt='{html.escape(title)}'><figcaption>"
-                 f"{html.escape(title)}. {html.escape(cap)}</figcaption></figure>")
-    md += ["## Assumptions", "", ASSUMPTIONS]
-    h += ["<h2>Assumptions</h2><ul>"] + [f"<li>{html.escape(line[2:])}</li>" for line in
-                                         ASSUMPTIONS.replace("\n  ", " ").splitlines() if line.startswith("- ")]
-    h += ["</ul></body></html>"]
-    (out / "README.md").write_text("\n".join(md))
-    (out / "index.html").write_text("\n".join(h))
+        page.figure(title, p, cap)
+    page.heading(2, "Assumptions")
+    page.bullets([line[2:] for line in ASSUMPTIONS.replace("\n  ", " ").splitlines()
+                  if line.startswith("- ")])
+    page.write(out)
     return [out / "index.html", out / "README.md", *[p for _, p, _ in figs]]

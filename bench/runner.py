@@ -27,13 +27,14 @@ class RunResult:
 
 
 def run(scenario: Scenario, method: str, via: str = "python", options: dict | None = None,
-        warmup: bool = True) -> RunResult:
-    """Simulate ``method`` on ``scenario`` (``via='python'`` or ``'fmu'``)."""
+        warmup: bool = True, fmu_dir=None) -> RunResult:
+    """Simulate ``method`` on ``scenario`` (``via='python'`` or ``'fmu'``, from ``fmu_dir``,
+    default :func:`fmu_src.fmu_dir`)."""
     if via == "fmu":
         if method != "interval":
             raise ValueError("--via fmu runs the interval guard FMU; baselines run in Python")
         from fmu_src.master import run_fmus
-        trace = run_fmus(scenario, options or {})
+        trace = run_fmus(scenario, options or {}, fmu_dir=fmu_dir)
         return RunResult(scenario, method, via, trace, trace.metrics())
     if via != "python":
         raise ValueError(f"via must be 'python' or 'fmu', got {via!r}")

@@ -7,19 +7,33 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 
-from guard.params import ArmParams, Limits
+from guard.params import LIMIT_PRESETS, PAPER_ARM, PAPER_HIGH, ArmParams, Limits
 from guard.reference import make_reference
 
 __all__ = ["Scenario", "ScenarioError", "load_scenarios", "get_scenario", "write_random_scenarios",
            "scenario_from_entry", "DEFAULT_FILE", "MASTERS"]
 
 DEFAULT_FILE = Path(__file__).with_name("scenarios.toml")
-_TOP = {"description", "reference", "limits", "arm", "model_mass_factor", "dt", "t_end",
-        "noise_std", "seed", "q0", "dq0", "master"}
+_TOP = {"description", "reference", "limits", "arm", "model_mass_factor", "plant_mass_factor",
+        "dt", "t_end", "noise_std", "seed", "q0", "dq0", "master"}
 #: How the master orders the FMUs: the torque reaches the plant at once, or one step late.
 MASTERS = ("gauss-seidel", "jacobi")
 _ARM = {"m1", "m2", "l1", "l2", "lc1", "lc2", "I1", "I2", "g"}
 _LIM = {"tau_max", "q_min", "q_max", "v_max"}
+#: What a file leaves out: the paper's arm (as rods: lc and I follow m and l) and high limits.
+_PAPER = {"arm": {k: getattr(PAPER_ARM, k) for k in ("m1", "m2", "l1", "l2", "g")},
+          "limits": {k: list(getattr(PAPER_HIGH, k)) for k in _LIM}}
+
+
+def _limits_table(v, where) -> dict:
+    """A ``limits`` value: a table, or the name of a preset (:data:`guard.params.LIMIT_PRESETS`)."""
+    if isinstance(v, str):
+        if v not in LIMIT_PRESETS:
+            raise ScenarioError(f"{where}: unknown preset {v!r}; choose from {sorted(LIMIT_PRESETS)}")
+        return {k: list(getattr(LIMIT_PRESETS[v], k)) for k in _LIM}
+    if not isinstance(v, dict):
+        raise ScenarioError(f"{where}: expected a table or a preset name, got {v!r}")
+    return v
 
 
 class ScenarioError(ValueError):
@@ -111,6 +125,13 @@ def _limits(d, where) -> Limits:
         raise ScenarioError(f"{where}: {e}") from None
 
 
+def _scaled(arm: ArmParams, entry: dict, where: str) -> ArmParams:
+    f = _num(entry.get(where.rsplit(".", 1)[1], 1.0), where)
+    if f <= 0:
+        raise ScenarioError(f"{where}: must be > 0")
+    return arm if f == 1.0 else arm.scaled(f)
+
+
 def _build(name, entry, defaults) -> list[Scenario]:
     where = f"scenario.{name}"
     if not isinstance(entry, dict):
@@ -118,14 +139,13 @@ def _build(name, entry, defaults) -> list[Scenario]:
     bad = set(entry) - _TOP
     if bad:
         raise ScenarioError(f"{where}: unknown field(s) {sorted(bad)}; known: {sorted(_TOP)}")
-    arm_d = {**defaults.get("arm", {}), **entry.get("arm", {})}
-    lim_d = {**defaults.get("limits", {}), **entry.get("limits", {})}
-    arm = _arm(arm_d, f"{where}.arm")
+    arm_d = {**_PAPER["arm"], **defaults.get("arm", {}), **entry.get("arm", {})}
+    lim_d = {**_PAPER["limits"], **_limits_table(defaults.get("limits", {}), "defaults.limits"),
+             **_limits_table(entry.get("limits", {}), f"{where}.limits")}
+    nominal = _arm(arm_d, f"{where}.arm")
     limits = _limits(lim_d, f"{where}.limits")
-    mf = _num(entry.get("model_mass_factor", 1.0), f"{where}.model_mass_factor")
-    if mf <= 0:
-        raise ScenarioError(f"{where}.model_mass_factor: must be > 0")
-    model = arm if mf == 1.0 else arm.scaled(mf)
+    arm, model = (_scaled(nominal, entry, f"{where}.{k}") for k in ("plant_mass_factor",
+                                                                    "model_mass_factor"))
     ref = entry.get("reference")
     if not isinstance(ref, dict) or "profile" not in ref:
         raise ScenarioError(f"{where}.reference: expected a table with a 'profile'")

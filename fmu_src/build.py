@@ -166,10 +166,12 @@ def write_ssp(dest: Path, fmu_dir: Path, delay_steps: int = 1) -> Path:
     return path
 
 
-def build_all(dest: Path = ROOT / "dist" / "fmu") -> list[Path]:
+def build_all(dest: Path | None = None) -> list[Path]:
+    """Build the three FMUs and the SSP into ``dest`` (default :func:`fmu_src.fmu_dir`)."""
+    from . import fmu_dir
     from .wrapper import patched_wrapper
 
-    dest = Path(dest)
+    dest = fmu_dir(dest)
     lib = patched_wrapper()
     out = [build_fmu(n, dest, lib) for n in FMUS]
     out.append(write_ssp(dest, dest))

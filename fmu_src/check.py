@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import shutil
 import subprocess
-from dataclasses import replace
 from pathlib import Path
 
 from .build import FMUS
@@ -28,10 +27,13 @@ def fmutool_check(path: Path) -> list[str] | None:
     return [] if (ok and r.returncode == 0) else [f"{path.name}: fmutool: {out.strip()[-400:]}"]
 
 
-def check_all(dest: Path) -> list[str]:
-    from bench.scenarios import get_scenario
-    from .master import run_fmus
+def check_all(dest: Path | None = None) -> list[str]:
+    """Validate every FMU in ``dest`` (default :func:`fmu_src.fmu_dir`), then smoke-run them
+    with their default parameters, as a host that sets none would."""
+    from . import fmu_dir
+    from .master import run_defaults
 
+    dest = fmu_dir(dest)
     problems = []
     for name in FMUS:
         p = dest / f"{name}.fmu"
@@ -46,13 +48,12 @@ def check_all(dest: Path) -> list[str]:
             problems += ft
     if problems:
         return problems
-    sc = replace(get_scenario("paper-high"), t_end=1.5)
-    tr = run_fmus(sc, fmu_dir=dest)
+    tr = run_defaults(1.5, fmu_dir=dest)
     m = tr.metrics()
     if m.max_violation_rad > 0:
         problems.append(f"smoke run: violation {m.max_violation_rad:g} rad")
     if not ((tr.mode[:-1] >= 0) & (tr.mode[:-1] <= 2)).all():
         problems.append("smoke run: unexpected guard modes")
-    print(f"smoke run paper-high 1.5 s: max violation {m.max_violation_rad:g} rad, "
+    print(f"smoke run, default parameters (paper-high), 1.5 s: max violation {m.max_violation_rad:g} rad, "
           f"interventions {m.interventions}, fallbacks {m.fallbacks}")
     return problems

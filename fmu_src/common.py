@@ -95,6 +95,69 @@ class ArmguardSlave(Fmi2Slave):
             assert unit in UNITS, unit
             self._units[name] = unit
 
+    # --- FMU state -----------------------------------------------------------------------
+    # A state is a JSON mapping of variable values plus the adapter's own extras (keys
+    # starting with "_", listed in STATE_EXTRAS). Restoring one checks all of it before
+    # applying any of it; a bad state is logged and answered with fmi2Error (the patched
+    # wrapper, fmu_src/wrapper.py), the instance unchanged.
+    STATE_EXTRAS: tuple = ()
+
+    def initialized(self) -> bool:
+        """Has exit_initialization_mode built the library object? (parameters are fixed)"""
+        return False
+
+    @staticmethod
+    def _fmu_state_from_bytes(state: bytes):
+        import json
+        try:
+            return json.loads(bytes(state).decode("utf-8"))
+        except (UnicodeDecodeError, ValueError) as e:
+            raise ValueError(f"FMU state bytes are not a serialized armguard state ({e})") from None
+
+    def _check_state(self, state) -> dict:
+        """The variable values of ``state``, checked; ``ValueError`` names what is wrong."""
+        if not isinstance(state, dict):
+            raise ValueError(f"expected a mapping of variable values, got {type(state).__name__}")
+        by_name = {v.name: v for v in self.vars.values()}
+        unknown = sorted(k for k in state if k not in by_name and k not in self.STATE_EXTRAS)
+        if unknown:
+            raise ValueError(f"unknown key(s) {unknown[:5]}")
+        kinds = {Real: (int, float), Integer: (int,), String: (str,)}
+        out = {}
+        for name, value in state.items():
+            if name in self.STATE_EXTRAS:
+                continue
+            var = by_name[name]
+            ok = next((t for c, t in kinds.items() if isinstance(var, c)), (bool,))
+            if isinstance(value, bool) != (ok == (bool,)) or not isinstance(value, ok):
+                raise ValueError(f"{name} = {value!r}: wrong type for a {type(var).__name__}")
+            if var.causality == Fmi2Causality.parameter and self.initialized():
+                cur = getattr(self, name)
+                same = value == cur or (value != value and cur != cur)
+                if not same:
+                    raise ValueError(f"parameter {name} = {value!r} differs from the initialized "
+                                     f"instance's {cur!r}: a state cannot change parameters")
+            if var.setter is not None:
+                out[name] = value
+        return out
+
+    def _set_fmu_state(self, state):
+        try:
+            values = self._check_state(state)
+            self._restore_extras(state)
+        except ValueError as e:
+            self.error(f"{type(self).__name__}: bad FMU state, not restored: {e}")
+            raise
+        for name, value in values.items():
+            self.vars_by_name[name].setter(value)
+
+    def _restore_extras(self, state: dict) -> None:
+        """Check and apply the adapter's extras (all checked before anything is applied)."""
+
+    @property
+    def vars_by_name(self):
+        return {v.name: v for v in self.vars.values()}
+
     def to_xml(self, model_options=dict()):
         root = super().to_xml(model_options)
         used = sorted(set(self._units.values()))
@@ -130,43 +193,83 @@ class ArmguardSlave(Fmi2Slave):
             return False
 
 
-ARM_PARAMS = (
-    ("m1", 4.185, "kg", "mass of link 1"),
-    ("m2", 2.854, "kg", "mass of link 2"),
-    ("l1", 0.1605, "m", "length of link 1"),
-    ("l2", 0.175, "m", "length of link 2"),
-    ("lc1", 0.1605 / 2, "m", "centre of mass of link 1 from joint 1"),
-    ("lc2", 0.175 / 2, "m", "centre of mass of link 2 from joint 2"),
-    ("I1", 4.185 * 0.1605 ** 2 / 12, "kg.m2", "inertia of link 1 about its centre of mass"),
-    ("I2", 2.854 * 0.175 ** 2 / 12, "kg.m2", "inertia of link 2 about its centre of mass"),
-    ("g", 0.0, "m/s2", "gravity along -y (0: horizontal plane)"),
-)
-LIMIT_PARAMS = (
-    ("q1_min", -2.0943951023931953, "rad", "lower limit of joint 1"),
-    ("q1_max", 2.0943951023931953, "rad", "upper limit of joint 1"),
-    ("q2_min", -2.0943951023931953, "rad", "lower limit of joint 2"),
-    ("q2_max", 2.0943951023931953, "rad", "upper limit of joint 2"),
-    ("tau1_max", 2.5, "N.m", "torque limit of joint 1"),
-    ("tau2_max", 1.0, "N.m", "torque limit of joint 2"),
-    ("v1_max", 3.0, "rad/s", "speed limit of joint 1"),
-    ("v2_max", 3.0, "rad/s", "speed limit of joint 2"),
-)
+def _joint_name(name: str, i: int) -> str:
+    """FMU name of joint ``i`` (0-based) of a per-joint field: ``q_min`` → ``q1_min``."""
+    head, _, tail = name.partition("_")
+    return f"{head}{i + 1}_{tail}"
+
+
+def arm_variables():
+    """``(name, start, unit, meaning)`` of the arm and limit parameters, generated from
+    :class:`guard.params.ArmParams` and :class:`~guard.params.Limits` (paper defaults)."""
+    from dataclasses import fields
+
+    from guard.params import PAPER_ARM, PAPER_HIGH, ArmParams, Limits
+    out = [(f.name, float(getattr(PAPER_ARM, f.name)), f.metadata["unit"], f.metadata["doc"])
+           for f in fields(ArmParams)]
+    for f in fields(Limits):
+        out += [(_joint_name(f.name, i), float(getattr(PAPER_HIGH, f.name)[i]), f.metadata["unit"],
+                 f.metadata["doc"].format(i=i + 1)) for i in range(2)]
+    return out
+
+
+#: FMU value of a GuardParams field whose Python default is None ("derive it").
+DERIVED = -1.0
+
+
+def guard_variables():
+    """``(kind, name, start, unit, meaning)`` of the guard's tuning, generated from
+    :class:`guard.params.GuardParams`; a field defaulting to None becomes a Real whose
+    start, −1, means "derived" (:data:`DERIVED`)."""
+    from dataclasses import fields
+
+    from guard.params import GuardParams
+    gp = GuardParams()
+    out = []
+    for f in fields(GuardParams):
+        v = getattr(gp, f.name)
+        doc = f.metadata["doc"]
+        if v is None:
+            out.append(("real", f.name, DERIVED, f.metadata["unit"], f"{doc}; -1 selects that default"))
+        else:
+            kind = {bool: "bool", int: "int", float: "real", str: "str"}[type(v)]
+            out.append((kind, f.name, v, f.metadata["unit"], doc))
+    return out
 
 
 def declare_arm(slave: ArmguardSlave, role: str) -> None:
-    for name, start, unit, desc in ARM_PARAMS + LIMIT_PARAMS:
+    for name, start, unit, desc in arm_variables():
         slave.declare("real", name, start, unit, f"{desc} ({role})")
+
+
+def _finite(slave, names):
+    for name in names:
+        v = getattr(slave, name)
+        if not isinstance(v, (int, float)) or v != v or v in (float("inf"), float("-inf")):
+            raise ValueError(f"parameter {name} = {v!r} is not a finite number")
 
 
 def arm_and_limits(slave):
     """Build the library records from the parameters; ValueError names the bad one."""
+    from dataclasses import fields
+
     from guard.params import ArmParams, Limits
-    for name, *_ in ARM_PARAMS + LIMIT_PARAMS:
-        v = getattr(slave, name)
-        if not isinstance(v, (int, float)) or v != v or v in (float("inf"), float("-inf")):
-            raise ValueError(f"parameter {name} = {v!r} is not a finite number")
-    arm = ArmParams(slave.m1, slave.m2, slave.l1, slave.l2, slave.lc1, slave.lc2, slave.I1,
-                    slave.I2, slave.g)
-    lim = Limits((slave.q1_min, slave.q2_min), (slave.q1_max, slave.q2_max),
-                 (slave.v1_max, slave.v2_max), (slave.tau1_max, slave.tau2_max))
+    _finite(slave, [n for n, *_ in arm_variables()])
+    arm = ArmParams(**{f.name: getattr(slave, f.name) for f in fields(ArmParams)})
+    lim = Limits(**{f.name: tuple(getattr(slave, _joint_name(f.name, i)) for i in range(2))
+                    for f in fields(Limits)})
     return arm, lim
+
+
+def guard_params(slave):
+    """:class:`guard.params.GuardParams` from the parameters (validated there; the error
+    names the field, which is the FMU variable's name)."""
+    from guard.params import GuardParams
+    kw = {}
+    for kind, name, *_ in guard_variables():
+        v = getattr(slave, name)
+        if kind == "real" and isinstance(v, (int, float)) and v == DERIVED and \
+                getattr(GuardParams(), name) is None:
+            v = None
+        kw[name] = v
+    return GuardParams(**kw)

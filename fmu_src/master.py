@@ -15,9 +15,9 @@ import numpy as np
 
 from guard.sim import Trace
 
-__all__ = ["FMUInstance", "run_fmus", "scenario_parameters", "DEFAULT_DIR"]
+from . import fmu_dir as fmu_dir_default
 
-DEFAULT_DIR = Path(__file__).resolve().parent.parent / "dist" / "fmu"
+__all__ = ["FMUInstance", "run_fmus", "run_defaults", "scenario_parameters", "FMUS"]
 
 
 class FMUInstance:
@@ -122,6 +122,89 @@ def scenario_parameters(scenario) -> dict:
     return {"guard": arm_limits(scenario.model, scenario.limits), "arm": arm, "reference": ref}
 
 
+FMUS = ("Reference", "ArmGuard", "TwoLinkArm")
+_SNAMES = ("q1", "q2", "dq1", "dq2")
+_RNAMES = ("q1_ref", "q2_ref", "dq1_ref", "dq2_ref", "ddq1_ref", "ddq2_ref")
+
+
+def _open(fmu_dir) -> tuple:
+    """Instantiate ``(reference, guard, arm)`` from ``fmu_dir``."""
+    fmu_dir = fmu_dir_default(fmu_dir)
+    for n in FMUS:
+        if not (fmu_dir / f"{n}.fmu").exists():
+            raise FileNotFoundError(f"{fmu_dir / (n + '.fmu')} missing: run `armguard build` first")
+    return tuple(FMUInstance(fmu_dir / f"{n}.fmu", inst)
+                 for n, inst in zip(FMUS, ("reference", "guard", "arm")))
+
+
+def _loop(ref, grd, arm, dt: float, n: int, order: str, limits) -> Trace:
+    """``n`` communication steps of ``dt`` through initialized FMUs, recorded as a Trace.
+
+    Gauss–Seidel: reference and arm outputs at t → guard → its torque to the arm at once.
+    Jacobi: the arm gets the torque the guard produced at the previous point.
+    """
+    t = np.arange(n + 1) * dt
+    S = np.empty((n + 1, 7))      # q1 q2 dq1 dq2 x y violation, from the arm
+    Rr = np.empty((n + 1, 6))     # the reference outputs
+    TAU = np.full((n + 1, 2), np.nan)
+    MB = np.zeros((n + 1, 2), dtype=np.int64)
+    MB[n, 0] = -1
+    US = np.empty(n)
+    # Batched value references: one FMI call per direction and FMU per step.
+    vr_ref = ref.reals(_RNAMES)
+    vr_arm = arm.reals(_SNAMES + ("x", "y", "violation"))
+    vr_gin = grd.reals(_SNAMES + _RNAMES)
+    vr_gout = grd.reals(("tau1", "tau2"))
+    vr_gint = [grd.vr["mode"], grd.vr["boxes"]]
+    vr_tau = arm.reals(("tau1", "tau2"))
+    R, A, G = ref.fmu, arm.fmu, grd.fmu
+    held = list(G.getReal(vr_gout))  # what a Jacobi master hands the arm first
+    for k in range(n + 1):
+        Rr[k] = r = R.getReal(vr_ref)
+        S[k] = s = A.getReal(vr_arm)
+        if k == n:
+            break
+        G.setReal(vr_gin, list(s[:4]) + list(r))
+        t0 = time.perf_counter_ns()
+        G.doStep(currentCommunicationPoint=t[k], communicationStepSize=dt)
+        US[k] = (time.perf_counter_ns() - t0) * 1e-3
+        TAU[k] = tau = G.getReal(vr_gout)
+        MB[k] = G.getInteger(vr_gint)
+        if order == "jacobi":
+            A.setReal(vr_tau, held)
+            held = list(tau)
+        else:
+            A.setReal(vr_tau, tau)
+        A.doStep(currentCommunicationPoint=t[k], communicationStepSize=dt)
+        R.doStep(currentCommunicationPoint=t[k], communicationStepSize=dt)
+    return Trace(t, S[:, 0:2], S[:, 2:4], Rr[:, 0:2], Rr[:, 2:4], TAU, TAU.copy(), MB[:, 0],
+                 MB[:, 1], S[:, 4:6], S[:, 6], US, limits)
+
+
+def _simulate(parameters: dict, dt: float, t_end: float, order: str, limits, fmu_dir,
+              timing: dict | None) -> Trace:
+    """Set ``parameters`` (``{"reference": {...}, "guard": {...}, "arm": {...}}``, each
+    possibly empty), initialize, run the loop, free the FMUs."""
+    if order not in ("gauss-seidel", "jacobi"):
+        raise ValueError(f"order must be 'gauss-seidel' or 'jacobi', got {order!r}")
+    t_inst = time.perf_counter()
+    fmus = _open(fmu_dir)
+    try:
+        for f, key in zip(fmus, ("reference", "guard", "arm")):
+            f.set(**parameters.get(key, {}))
+        for f in fmus:
+            f.initialize(0.0, t_end)
+        t_loop = time.perf_counter()
+        trace = _loop(*fmus, dt, int(round(t_end / dt)), order, limits)
+        if timing is not None:
+            timing["instantiate_s"] = t_loop - t_inst
+            timing["loop_s"] = time.perf_counter() - t_loop
+    finally:
+        for f in fmus:
+            f.free()
+    return trace
+
+
 def run_fmus(scenario, options: dict | None = None, fmu_dir: Path | None = None,
              timing: dict | None = None, order: str | None = None) -> Trace:
     """Simulate ``scenario`` through the three FMUs; returns the same :class:`Trace` as the
@@ -130,75 +213,18 @@ def run_fmus(scenario, options: dict | None = None, fmu_dir: Path | None = None,
     guard's torque reaches the arm in the same step) or ``"jacobi"`` (every FMU steps on the
     values of the previous communication point: the torque arrives one step late); the
     default is the scenario's ``master``."""
-    order = order or getattr(scenario, "master", "gauss-seidel")
-    if order not in ("gauss-seidel", "jacobi"):
-        raise ValueError(f"order must be 'gauss-seidel' or 'jacobi', got {order!r}")
-    fmu_dir = Path(fmu_dir or DEFAULT_DIR)
-    for n in ("ArmGuard", "TwoLinkArm", "Reference"):
-        if not (fmu_dir / f"{n}.fmu").exists():
-            raise FileNotFoundError(f"{fmu_dir / (n + '.fmu')} missing: run `armguard build` first")
     if scenario.noise_std:
         raise ValueError("measurement noise is a Python-runner feature; FMU runs are noise-free")
     pars = scenario_parameters(scenario)
-    t_inst = time.perf_counter()
-    ref = FMUInstance(fmu_dir / "Reference.fmu", "reference")
-    grd = FMUInstance(fmu_dir / "ArmGuard.fmu", "guard")
-    arm = FMUInstance(fmu_dir / "TwoLinkArm.fmu", "arm")
-    try:
-        ref.set(**pars["reference"])
-        grd.set(**pars["guard"], **(options or {}))
-        arm.set(**pars["arm"])
-        for f in (ref, grd, arm):
-            f.initialize(0.0, scenario.t_end)
-        t_loop = time.perf_counter()
-        dt = scenario.dt
-        n = int(round(scenario.t_end / dt))
-        rows_t = np.arange(n + 1) * dt
-        Q = np.empty((n + 1, 2)); DQ = np.empty((n + 1, 2)); QR = np.empty((n + 1, 2)); DQR = np.empty((n + 1, 2))
-        TAU = np.full((n + 1, 2), np.nan); MODE = np.full(n + 1, -1, dtype=np.int64)
-        BOX = np.zeros(n + 1, dtype=np.int64); XY = np.empty((n + 1, 2)); VIO = np.zeros(n + 1)
-        US = np.empty(n)
-        rnames = ("q1_ref", "q2_ref", "dq1_ref", "dq2_ref", "ddq1_ref", "ddq2_ref")
-        snames = ("q1", "q2", "dq1", "dq2")
-        VIO[0] = arm.get("violation")[0]
-        # Batched value references: one FMI call per direction and FMU per step.
-        vr_ref = ref.reals(rnames)
-        vr_arm = arm.reals(snames + ("x", "y", "violation"))
-        vr_gin = grd.reals(snames + rnames)
-        vr_gout = grd.reals(("tau1", "tau2"))
-        vr_gint = [grd.vr["mode"], grd.vr["boxes"]]
-        vr_tau = arm.reals(("tau1", "tau2"))
-        R, A, G = ref.fmu, arm.fmu, grd.fmu
-        held = list(G.getReal(vr_gout))  # what a Jacobi master hands the arm first
-        for k in range(n + 1):
-            t = rows_t[k]
-            r = R.getReal(vr_ref)
-            s = A.getReal(vr_arm)
-            Q[k], DQ[k] = s[0:2], s[2:4]
-            QR[k], DQR[k] = r[0:2], r[2:4]
-            XY[k] = s[4:6]
-            if k > 0:
-                VIO[k] = s[6]
-            if k == n:
-                break
-            G.setReal(vr_gin, list(s[0:4]) + list(r))
-            t0 = time.perf_counter_ns()
-            G.doStep(currentCommunicationPoint=t, communicationStepSize=dt)
-            US[k] = (time.perf_counter_ns() - t0) * 1e-3
-            tau = G.getReal(vr_gout)
-            TAU[k] = tau
-            MODE[k], BOX[k] = G.getInteger(vr_gint)
-            if order == "jacobi":
-                A.setReal(vr_tau, held)
-                held = list(tau)
-            else:
-                A.setReal(vr_tau, tau)
-            A.doStep(currentCommunicationPoint=t, communicationStepSize=dt)
-            R.doStep(currentCommunicationPoint=t, communicationStepSize=dt)
-        if timing is not None:
-            timing["instantiate_s"] = t_loop - t_inst
-            timing["loop_s"] = time.perf_counter() - t_loop
-    finally:
-        for f in (ref, grd, arm):
-            f.free()
-    return Trace(rows_t, Q, DQ, QR, DQR, TAU, TAU.copy(), MODE, BOX, XY, VIO, US, scenario.limits)
+    pars["guard"].update(options or {})
+    return _simulate(pars, scenario.dt, scenario.t_end,
+                     order or getattr(scenario, "master", "gauss-seidel"), scenario.limits,
+                     fmu_dir, timing)
+
+
+def run_defaults(t_end: float, dt: float = 1e-3, order: str = "gauss-seidel", fmu_dir=None,
+                 timing: dict | None = None) -> Trace:
+    """Run the three FMUs with every parameter at its default, as a host that sets none
+    does (the defaults are the paper's arm, high limits and reference)."""
+    from guard.params import PAPER_HIGH
+    return _simulate({}, dt, t_end, order, PAPER_HIGH, fmu_dir, timing)

@@ -43,6 +43,9 @@ class Reference(ArmguardSlave):
                 self.declare("real", nm.format(k + 1), float(r[j][k]), unit, f"{desc} of joint {k + 1}", "output")
         self._ref = None
 
+    def initialized(self) -> bool:
+        return self._ref is not None
+
     def _publish(self, t):
         q, dq, ddq = self._ref(t)
         self.q1_ref, self.q2_ref = float(q[0]), float(q[1])

@@ -13,26 +13,34 @@ class TwoLinkArm(ArmguardSlave):
                    "dynamics with RK4 sub-steps of at most 0.1 ms, torques clipped to the "
                    "actuator limits; reports distance beyond the joint limits (armguard).")
 
+    STATE_EXTRAS = ("_q", "_dq")
+
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
+        from guard.dynamics import forward_kinematics
+        from guard.params import PAPER_ARM
+        from guard.reference import make_reference
         declare_arm(self, "true plant")
-        for name, start, unit, desc in (("q1_0", -0.5, "rad", "initial angle of joint 1"),
-                                        ("q2_0", 0.4, "rad", "initial angle of joint 2"),
-                                        ("dq1_0", 2.0, "rad/s", "initial speed of joint 1"),
-                                        ("dq2_0", 1.4, "rad/s", "initial speed of joint 2")):
+        # Default start: on the default reference (the paper's) at t = 0.
+        (q1, q2), (dq1, dq2), _ = (tuple(float(x) for x in v) for v in make_reference("paper")(0.0))
+        for name, start, unit, desc in (("q1_0", q1, "rad", "initial angle of joint 1"),
+                                        ("q2_0", q2, "rad", "initial angle of joint 2"),
+                                        ("dq1_0", dq1, "rad/s", "initial speed of joint 1"),
+                                        ("dq2_0", dq2, "rad/s", "initial speed of joint 2")):
             self.declare("real", name, start, unit, desc)
         self.declare("real", "tau1", 0.0, "N.m", "torque applied to joint 1 (clipped)", "input")
         self.declare("real", "tau2", 0.0, "N.m", "torque applied to joint 2 (clipped)", "input")
-        l1, l2 = 0.1605, 0.175
-        q1, q2 = -0.5, 0.4
+        x, y = (float(v) for v in forward_kinematics(PAPER_ARM.l1, PAPER_ARM.l2, q1, q2))
         for name, start, unit, desc in (
                 ("q1", q1, "rad", "angle of joint 1"), ("q2", q2, "rad", "angle of joint 2 (relative to link 1)"),
-                ("dq1", 2.0, "rad/s", "speed of joint 1"), ("dq2", 1.4, "rad/s", "speed of joint 2"),
-                ("x", l1 * math.cos(q1) + l2 * math.cos(q1 + q2), "m", "end-effector x"),
-                ("y", l1 * math.sin(q1) + l2 * math.sin(q1 + q2), "m", "end-effector y"),
+                ("dq1", dq1, "rad/s", "speed of joint 1"), ("dq2", dq2, "rad/s", "speed of joint 2"),
+                ("x", x, "m", "end-effector x"), ("y", y, "m", "end-effector y"),
                 ("violation", 0.0, "rad", "largest distance beyond a joint limit over the last step (>= 0)")):
             self.declare("real", name, start, unit, desc, "output")
         self._plant = None
+
+    def initialized(self) -> bool:
+        return self._plant is not None
 
     def _publish(self, vio=0.0):
         p = self._plant
@@ -82,10 +90,16 @@ class TwoLinkArm(ArmguardSlave):
             st["_dq"] = [float(v) for v in self._plant.dq]
         return st
 
-    def _set_fmu_state(self, state):
+    def _restore_extras(self, state):
         import numpy as np
-        q, dq = state.pop("_q", None), state.pop("_dq", None)
-        super()._set_fmu_state(state)
-        if self._plant is not None and q is not None:
-            self._plant.q = np.array(q)
-            self._plant.dq = np.array(dq)
+        q, dq = state.get("_q"), state.get("_dq")
+        if q is None and dq is None:
+            return
+        for name, v in (("_q", q), ("_dq", dq)):
+            if not (isinstance(v, list) and len(v) == 2 and all(
+                    isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in v)):
+                raise ValueError(f"{name} = {v!r}: expected two finite numbers")
+        if self._plant is None:
+            raise ValueError("_q/_dq: the instance is not initialized")
+        self._plant.q = np.array(q, float)
+        self._plant.dq = np.array(dq, float)

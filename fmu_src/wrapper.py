@@ -14,7 +14,9 @@ own sources (the 0.6.9 sdist, the last that ships them) with:
    pythonfmu 0.7 Python side that the FMUs embed;
 3. an exception from ``exit_initialization_mode`` (bad parameters) returns ``fmi2Error``
    with the instance intact, instead of ``fmi2Fatal`` with its Python object torn down
-   (which made a later ``fmi2FreeInstance`` crash the host).
+   (which made a later ``fmi2FreeInstance`` crash the host);
+4. the same for a state the adapter refuses (``fmi2SetFMUstate``) and bytes it cannot read
+   (``fmi2DeSerializeFMUstate``): ``fmi2Error`` with the Python reason in the log message.
 
 The build needs pip (for the sdist), cmake, g++ and the Python headers; it runs once and is
 cached under ``~/.cache/armguard/wrapper``. If it cannot be built, the stock wrapper is used
@@ -33,7 +35,7 @@ import warnings
 from pathlib import Path
 
 SDIST = "pythonfmu==0.6.9"
-PATCH_ID = "armguard-2"
+PATCH_ID = "armguard-3"
 
 __all__ = ["patched_wrapper", "patch_sources"]
 
@@ -43,7 +45,7 @@ def _cache() -> Path:
 
 
 def patch_sources(src: Path) -> None:
-    """Apply the two fixes to an extracted ``pythonfmu-export`` source tree."""
+    """Apply the fixes above to an extracted ``pythonfmu-export`` source tree."""
     f = src / "src" / "pythonfmu" / "PySlaveInstance.cpp"
     s = f.read_text()
     old_holder = "std::shared_ptr<PyState> pyState{};"
@@ -76,6 +78,34 @@ def patch_sources(src: Path) -> None:
                   '                PyGILState_Release(gilState);\n'
                   '                throw std::runtime_error("exit_initialization_mode failed (see the log)");\n'
                   '            }')
+    # 4: a refused state or unreadable bytes are the caller's bad data, not a fatal error
+    helper = (
+        "    // armguard: a Python exception from the caller's data: fmi2Error, instance intact\n"
+        "    [[noreturn]] void throw_py_error(const std::string& what, PyGILState_STATE gilState) const\n"
+        "    {\n"
+        "        std::string msg = what + \": \";\n"
+        "        PyObject *t = nullptr, *v = nullptr, *tb = nullptr;\n"
+        "        PyErr_Fetch(&t, &v, &tb);\n"
+        "        PyObject* r = v ? PyObject_Str(v) : nullptr;\n"
+        "        PyObject* b = r ? PyUnicode_AsEncodedString(r, \"utf-8\", nullptr) : nullptr;\n"
+        "        const char* c = b ? PyBytes_AsString(b) : nullptr;\n"
+        "        msg += c ? c : \"unknown error\";\n"
+        "        Py_XDECREF(b); Py_XDECREF(r); Py_XDECREF(t); Py_XDECREF(v); Py_XDECREF(tb);\n"
+        "        PyErr_Clear();\n"
+        "        clearLogBuffer();\n"
+        "        PyGILState_Release(gilState);\n"
+        "        throw std::runtime_error(msg);\n"
+        "    }\n\n"
+        "    void handle_py_exception(")
+    if "    void handle_py_exception(" not in s:
+        raise RuntimeError("unexpected wrapper source: handle_py_exception not found")
+    s = s.replace("    void handle_py_exception(", helper, 1)
+    for call in ('handle_py_exception("[_set_fmu_state] PyObject_CallMethod", gilState);',
+                 'handle_py_exception("[DeSerializeFMUstate] PyObject_CallMethod", gilState);'):
+        if call not in s:
+            raise RuntimeError(f"unexpected wrapper source: {call} not found")
+        s = s.replace(call, call.replace("handle_py_exception", "throw_py_error")
+                      .replace(" PyObject_CallMethod", ""))
     if "#include <stdexcept>" not in s:
         s = "#include <stdexcept>\n" + s
     f.write_text(s)

@@ -289,19 +289,26 @@ class IntervalGuard:
                     and all(isinstance(x, (int, float)) and math.isfinite(x) for x in v)):
                 raise ValueError(f"guard memory: {what} must be {n} finite numbers, got {v!r}")
             return tuple(float(x) for x in v)
+        if not isinstance(mem, dict):
+            raise ValueError(f"guard memory: expected a mapping, got {type(mem).__name__}")
+        unknown = set(mem) - {"pending", "last", "last2", "x_prev", "timing"}
+        if unknown:
+            raise ValueError(f"guard memory: unknown field(s) {sorted(unknown)}")
         pending = mem.get("pending", [])
         if not isinstance(pending, list) or len(pending) != len(self._pending):
             raise ValueError(f"guard memory: pending must hold {len(self._pending)} torques")
         timing = mem.get("timing", self.timing)
         allowed = (0, 1, 2) if self.params.delay_steps < 0 else (0,)
-        if timing not in allowed:
+        if isinstance(timing, bool) or timing not in allowed:
             raise ValueError(f"guard memory: timing must be one of {allowed}, got {timing!r}")
-        self._pending = [floats(p, 2, "pending torque") for p in pending]
-        self._last = floats(mem.get("last", (0.0, 0.0)), 2, "last")
-        self._last2 = floats(mem.get("last2", (0.0, 0.0)), 2, "last2")
+        # all of it checked before any of it is applied: a bad memory changes nothing
+        new_pending = [floats(p, 2, "pending torque") for p in pending]
+        last = floats(mem.get("last", (0.0, 0.0)), 2, "last")
+        last2 = floats(mem.get("last2", (0.0, 0.0)), 2, "last2")
         xp = mem.get("x_prev")
-        self._x_prev = None if xp is None else floats(xp, 4, "x_prev")
-        self.timing = int(timing)
+        x_prev = None if xp is None else floats(xp, 4, "x_prev")
+        self._pending, self._last, self._last2 = new_pending, last, last2
+        self._x_prev, self.timing = x_prev, int(timing)
 
     def _remember(self, q1, q2, v1, v2, t1, t2) -> None:
         self._last2 = self._last

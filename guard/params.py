@@ -5,11 +5,18 @@ All quantities are SI: kg, m, kg·m², rad, rad/s, N·m, s.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-__all__ = ["ArmParams", "Limits", "GuardParams", "PAPER_ARM", "PAPER_HIGH", "PAPER_LOW"]
+__all__ = ["ArmParams", "Limits", "GuardParams", "PAPER_ARM", "PAPER_HIGH", "PAPER_LOW",
+           "LIMIT_PRESETS"]
+
+
+def _f(default, unit, doc, **extra):
+    """A dataclass field with its unit and meaning as metadata: the FMU variable tables and
+    declarations are generated from them (``fmu_src/common.py``)."""
+    return field(default=default, metadata={"unit": unit, "doc": doc, **extra})
 
 
 def _check_positive(obj, names):
@@ -37,15 +44,15 @@ class ArmParams:
         Gravity along −y [m/s²]; 0 for the paper's horizontal arm.
     """
 
-    m1: float = 4.185
-    m2: float = 2.854
-    l1: float = 0.1605
-    l2: float = 0.175
-    lc1: float = 0.1605 / 2
-    lc2: float = 0.175 / 2
-    I1: float = 4.185 * 0.1605**2 / 12
-    I2: float = 2.854 * 0.175**2 / 12
-    g: float = 0.0
+    m1: float = _f(4.185, "kg", "mass of link 1")
+    m2: float = _f(2.854, "kg", "mass of link 2")
+    l1: float = _f(0.1605, "m", "length of link 1")
+    l2: float = _f(0.175, "m", "length of link 2")
+    lc1: float = _f(0.1605 / 2, "m", "centre of mass of link 1 from joint 1")
+    lc2: float = _f(0.175 / 2, "m", "centre of mass of link 2 from joint 2")
+    I1: float = _f(4.185 * 0.1605**2 / 12, "kg.m2", "inertia of link 1 about its centre of mass")
+    I2: float = _f(2.854 * 0.175**2 / 12, "kg.m2", "inertia of link 2 about its centre of mass")
+    g: float = _f(0.0, "m/s2", "gravity along -y (0: horizontal plane)")
 
     def __post_init__(self):
         _check_positive(self, ["m1", "m2", "l1", "l2", "lc1", "lc2", "I1", "I2"])
@@ -90,10 +97,10 @@ class Limits:
         Torque bound ``|tau_i| <= tau_max_i`` [N·m].
     """
 
-    q_min: tuple = (-2 * math.pi / 3, -2 * math.pi / 3)
-    q_max: tuple = (2 * math.pi / 3, 2 * math.pi / 3)
-    v_max: tuple = (3.0, 3.0)
-    tau_max: tuple = (2.5, 1.0)
+    q_min: tuple = _f((-2 * math.pi / 3, -2 * math.pi / 3), "rad", "lower limit of joint {i}")
+    q_max: tuple = _f((2 * math.pi / 3, 2 * math.pi / 3), "rad", "upper limit of joint {i}")
+    v_max: tuple = _f((3.0, 3.0), "rad/s", "speed limit of joint {i}")
+    tau_max: tuple = _f((2.5, 1.0), "N.m", "torque limit of joint {i}")
 
     def __post_init__(self):
         for n in ("q_min", "q_max", "v_max", "tau_max"):
@@ -147,16 +154,21 @@ class GuardParams:
         Bisection steps refining the chosen velocity toward the target after the search.
     """
 
-    kp: float = 400.0
-    kv: float | None = None
-    eps: float = 1e-3
-    margin: float | None = None
-    stop_margin: float | None = None
-    delay_steps: int = -1
-    max_boxes: int = 200
-    max_cell_depth: int = 4
-    objective: str = "nominal"
-    refine_iters: int = 12
+    kp: float = _f(400.0, "1/s2", "proportional gain of the computed-torque law")
+    kv: float | None = _f(None, "1/s", "derivative gain (default: critically damped, 2*sqrt(kp))")
+    eps: float = _f(1e-3, "rad/s", "smallest box width of the branch-and-bound")
+    margin: float | None = _f(None, "rad", "hard position margin for the prediction error "
+                              "(default: guard.guard.default_margins)")
+    stop_margin: float | None = _f(None, "rad", "extra margin of the stopping target "
+                                   "(default: a_max dt^2/32)")
+    delay_steps: int = _f(-1, None, "steps of actuation delay the master adds: 0 Gauss-Seidel "
+                          "(guard before plant), 1 Jacobi; -1 (default) unknown: every torque "
+                          "is certified for both")
+    max_boxes: int = _f(200, None, "box budget of one branch-and-bound call")
+    max_cell_depth: int = _f(4, None, "bisection depth of the stopping-path parameter")
+    objective: str = _f("nominal", None, "'nominal' (closest to the nominal velocity) or "
+                        "'paper' (eq 30)")
+    refine_iters: int = _f(12, None, "bisection steps refining the chosen velocity")
 
     def __post_init__(self):
         _check_positive(self, ["kp", "eps"])
@@ -182,6 +194,10 @@ class GuardParams:
         return 2.0 * math.sqrt(self.kp) if self.kv is None else float(self.kv)
 
 
+#: The paper's arm and its two torque-limit cases (Section V): the one place these numbers
+#: are written (the defaults above are the paper's arm and high limits).
 PAPER_ARM = ArmParams()
-PAPER_HIGH = Limits(tau_max=(2.5, 1.0))
-PAPER_LOW = Limits(tau_max=(1.0, 0.3))
+PAPER_HIGH = Limits()
+PAPER_LOW = replace(PAPER_HIGH, tau_max=(1.0, 0.3))
+#: Limits by name, as scenario files may give them.
+LIMIT_PRESETS = {"paper-high": PAPER_HIGH, "paper-low": PAPER_LOW}

@@ -80,12 +80,16 @@ def test_fmpy_master_matches_python_runner(fmu_dir, name, dt):
     assert tf.metrics().max_violation_rad == 0.0
 
 
-def test_cli_simulate_via_fmu_writes_the_same_trace(fmu_dir, tmp_path, monkeypatch):
-    import fmu_src.master as master
+@pytest.mark.parametrize("how", ["option", "environment"])
+def test_cli_simulate_via_fmu_writes_the_same_trace(fmu_dir, tmp_path, monkeypatch, how):
     from bench.cli import main as cli
-    monkeypatch.setattr(master, "DEFAULT_DIR", fmu_dir)
     out = tmp_path / "t.csv"
-    assert cli(["simulate", "--scenario", "paper-low", "--via", "fmu", "--no-figures", "--out", str(out)]) == 0
+    args = ["simulate", "--scenario", "paper-low", "--via", "fmu", "--no-figures", "--out", str(out)]
+    if how == "option":
+        args += ["--fmu-dir", str(fmu_dir)]
+    else:
+        monkeypatch.setenv("ARMGUARD_FMU_DIR", str(fmu_dir))
+    assert cli(args) == 0
     data = np.genfromtxt(out, delimiter=",", names=True)
     tp = run(get_scenario("paper-low", 1e-3), "interval").trace
     assert np.max(np.abs(data["q1"] - tp.q[:, 0])) <= 1e-9 and np.max(data["violation"]) == 0.0
@@ -318,3 +322,104 @@ def test_host_processes_exit_cleanly(fmu_dir, tmp_path):
     codes = [subprocess.run([sys.executable, str(script)], capture_output=True, timeout=300,
                             cwd=tmp_path).returncode for _ in range(12)]
     assert codes == [0] * 12, codes
+
+
+def _steps(f, k0, n, dt=1e-3):
+    for k in range(k0, k0 + n):
+        f.fmu.doStep(currentCommunicationPoint=k * dt, communicationStepSize=dt)
+
+
+def test_guard_state_round_trip_includes_its_memory(fmu_dir):
+    """Restoring a guard state (directly and through bytes) replays the same outputs: the
+    state carries the identified master ordering and the last torques, not only variables."""
+    g = _guard(fmu_dir, "s")
+    try:
+        g.set(q1=1.9, dq1=0.8, q1_ref=2.5, dq1_ref=1.0)
+        _steps(g, 0, 5)
+        st = g.fmu.getFMUstate()
+        blob = g.fmu.serializeFMUstate(st)
+        outs = []
+        for k in range(5, 15):
+            g.set(q1=1.9 + 0.0005 * k)
+            _steps(g, k, 1)
+            outs.append(tuple(g.get("tau1", "tau2", "mode")))
+        for restore in (st, g.fmu.deSerializeFMUstate(blob)):
+            g.fmu.setFMUstate(restore)
+            again = []
+            for k in range(5, 15):
+                g.set(q1=1.9 + 0.0005 * k)
+                _steps(g, k, 1)
+                again.append(tuple(g.get("tau1", "tau2", "mode")))
+            assert again == outs
+        g.fmu.freeFMUstate(st)
+    finally:
+        g.free()
+
+
+def _edited_state(f, edit):
+    import json
+    st = f.fmu.getFMUstate()
+    data = json.loads(bytes(f.fmu.serializeFMUstate(st)).decode())
+    f.fmu.freeFMUstate(st)
+    edit(data)
+    return json.dumps(data).encode()
+
+
+@pytest.mark.parametrize("edit,reason", [
+    (lambda d: d.update(_guard="x"), "unknown key"),
+    (lambda d: d.update(tau1_max=1e9), "cannot change parameters"),
+    (lambda d: d.update(kp=1.0), "cannot change parameters"),
+    (lambda d: d.update(q1="abc"), "wrong type"),
+    (lambda d: d.update(mode=1.5), "wrong type"),
+    (lambda d: d.update(use_nominal_input=1), "wrong type"),
+    (lambda d: d.update(_memory="junk"), "expected a mapping"),
+    (lambda d: d["_memory"].update(timing=7), "timing"),
+    (lambda d: d["_memory"].update(last=[float("nan"), 0.0]), "last"),
+    (lambda d: d["_memory"].update(extra=1), "unknown field"),
+])
+def test_hostile_guard_states_are_refused_with_an_error_and_change_nothing(fmu_dir, edit, reason):
+    from fmpy.fmi1 import FMICallException
+    log = []
+    g = _guard(fmu_dir, "h", log=log)
+    try:
+        g.set(q1=1.0, q1_ref=1.2)
+        _steps(g, 0, 3)
+        bad = g.fmu.deSerializeFMUstate(_edited_state(g, edit))
+        before = g.get("tau1", "tau2", "mode", "tau1_max", "kp", "q1")
+        with pytest.raises(FMICallException, match=r"status 3 \(error\)"):
+            g.fmu.setFMUstate(bad)
+        assert any(st == 3 and "bad FMU state" in m and reason in m for st, _, m in log), log
+        assert g.get("tau1", "tau2", "mode", "tau1_max", "kp", "q1") == before
+        _steps(g, 3, 1)                 # the instance still works
+        assert g.get("mode")[0] in (0, 1)
+    finally:
+        g.free()
+
+
+@pytest.mark.parametrize("blob", [b"\xff\xfe{", b"not json", b"[1, 2"])
+def test_malformed_state_bytes_give_an_error_not_a_crash(fmu_dir, blob):
+    from fmpy.fmi1 import FMICallException
+    log = []
+    g = _guard(fmu_dir, "m", log=log)
+    try:
+        with pytest.raises(FMICallException, match=r"status 3 \(error\)"):
+            g.fmu.deSerializeFMUstate(blob)
+        assert any("not a serialized armguard state" in m for _, _, m in log), log
+        _steps(g, 0, 1)
+        assert g.get("mode")[0] == 0
+    finally:
+        g.free()
+
+
+def test_guard_is_built_for_parameter_dt_and_rebuilt_without_compiling_for_another(fmu_dir):
+    log = []
+    g = _guard(fmu_dir, "dt", log=log, dt=0.005)
+    try:
+        g.set(q1=0.3, q1_ref=0.35)
+        _steps(g, 0, 3, dt=0.005)
+        assert not any("rebuilt" in m for _, _, m in log)
+        _steps(g, 3, 2, dt=0.002)
+        assert sum("rebuilt" in m for _, _, m in log) == 1
+        assert g.get("mode")[0] in (0, 1)
+    finally:
+        g.free()
