@@ -119,8 +119,6 @@ def cmd_demo(a) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from .methods import METHODS
-
     from importlib.metadata import PackageNotFoundError, version
     try:
         ver = version("armguard")
@@ -129,6 +127,14 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="armguard", description=__doc__)
     p.add_argument("--version", action="version", version=f"armguard {ver}")
     sub = p.add_subparsers(dest="cmd", required=True)
+    for add in (_add_simulate, _add_build_check, _add_bench, _add_attack, _add_report_demo):
+        add(sub)
+    return p
+
+
+def _add_simulate(sub) -> None:
+    from .methods import METHODS
+
     s = sub.add_parser("simulate", help="run one guard on one scenario; CSV + figures")
     s.add_argument("--scenario", required=True, help="scenario name (see bench/scenarios.toml)")
     s.add_argument("--guard", default="interval", help=f"one of {sorted(METHODS)}")
@@ -142,12 +148,20 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--scenarios-file", default=None,
                    help="scenario file to read instead of the library (e.g. an attack's output)")
     s.set_defaults(func=cmd_simulate)
+
+
+def _add_build_check(sub) -> None:
     for name, func, hlp in (("build", cmd_build, "build the FMUs and the SSP"),
                             ("check", cmd_check, "validate the FMUs and smoke-simulate them")):
         s = sub.add_parser(name, help=hlp)
         s.add_argument("--dest", default=None,
                        help="FMU folder (default $ARMGUARD_FMU_DIR, else dist/fmu in the project)")
         s.set_defaults(func=func)
+
+
+def _add_bench(sub) -> None:
+    from .methods import METHODS
+
     s = sub.add_parser("bench", help="every guard × scenario, in parallel")
     s.add_argument("--scenarios", nargs="+", default=None,
                    help="scenario names (default: every scenario of the file)")
@@ -169,6 +183,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="master ordering of the --random scenarios (both: drawn per scenario); "
                         "the guard runs with its default parameters either way")
     s.set_defaults(func=cmd_bench)
+
+
+def _add_attack(sub) -> None:
     s = sub.add_parser("attack", help="search for scenarios that bring the guard closest to a "
                                       "limit (random + cross-entropy); writes the worst as a "
                                       "replayable scenario file")
@@ -191,6 +208,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", default="reports/attack_scenarios.toml",
                    help="scenario file to write (default reports/attack_scenarios.toml)")
     s.set_defaults(func=cmd_attack)
+
+
+def _add_report_demo(sub) -> None:
     s = sub.add_parser("report", help="HTML + Markdown report from reports/results.json")
     s.add_argument("--out", default="reports", help="folder with results.json (default reports)")
     s.set_defaults(func=cmd_report)
@@ -200,7 +220,6 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", default="reports", help="output folder (default reports)")
     s.add_argument("--quick", action="store_true", help="1 ms runs only (skip δt sweeps)")
     s.set_defaults(func=cmd_demo)
-    return p
 
 
 def main(argv=None) -> int:

@@ -45,8 +45,18 @@ class ClosedLoop:
     poles: np.ndarray
 
     @property
+    def damping_ratio(self) -> float:
+        """ζ of the second-order loop, from its two poles: ``−(p1 + p2) / (2 √(p1 p2))``.
+
+        ``control.damp`` gives ζ = 1 for *every* real pole, so an over-damped loop (two
+        distinct real poles) would look critically damped pole by pole; the loop's own ζ
+        is > 1 there, 1 for the double pole, < 1 for a complex pair."""
+        p1, p2 = self.poles
+        return float(-(p1 + p2).real / (2.0 * math.sqrt(abs(p1 * p2))))
+
+    @property
     def critically_damped(self) -> bool:
-        return bool(np.allclose(self.zeta, 1.0, atol=1e-6))
+        return abs(self.damping_ratio - 1.0) < 1e-6
 
 
 def closed_loop(kp: float, kv: float | None = None) -> ClosedLoop:

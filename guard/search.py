@@ -135,9 +135,9 @@ def certify_box(P, s, w1l, w1h, w2l, w2h, cq, cv):
     y2 = add(s.q2, s.q2, x2[0], x2[1])
     p1 = add(y1[0], y1[1], cq[0, 0], cq[0, 1])
     p2 = add(y2[0], y2[1], cq[1, 0], cq[1, 1])
-    u1 = add(w1l, w1h, cv[0, 0], cv[0, 1])
-    u2 = add(w2l, w2h, cv[1, 0], cv[1, 1])
-    return certify_state(P, p1[0], p1[1], p2[0], p2[1], u1[0], u1[1], u2[0], u2[1])
+    vn1 = add(w1l, w1h, cv[0, 0], cv[0, 1])
+    vn2 = add(w2l, w2h, cv[1, 0], cv[1, 1])
+    return certify_state(P, p1[0], p1[1], p2[0], p2[1], vn1[0], vn1[1], vn2[0], vn2[1])
 
 
 @njit(cache=True)

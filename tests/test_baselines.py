@@ -106,26 +106,64 @@ def test_on_the_plant_the_sampled_stop_cannot_be_followed():
     assert dev > 1e-3, "so the plant leaves the path the foil certified"
 
 
+def _kkt_residuals(qp):
+    """KKT residuals of the cvxpy QP at its reported optimum, from its data and duals.
+
+    Problem: min ‖a(τ) − a_nom‖² + ‖√w ∘ s‖², a = M⁻¹τ + c, s ≥ 0 (a variable attribute,
+    so its multiplier μ is not reported and is recovered from stationarity in s), s.t.
+    τ ≤ τ_max (λ0), τ ≥ −τ_max (λ1), [a, a, a] ≤ hi + s (λ2), [a, a, a] ≥ lo − s (λ3).
+    Returns (stationarity in τ, least μ, largest complementarity product, least dual).
+    """
+    tau, s = qp.tau.value, qp.s.value
+    Minv, w = qp.Minv.value, qp.sqrt_w.value ** 2
+    lam = [np.asarray(c.dual_value, float) for c in qp.prob.constraints]
+    a = Minv @ tau + qp.ca.value
+    a3 = np.concatenate([a, a, a])
+    g_tau = 2 * Minv.T @ (a - qp.a_nom.value) + lam[0] - lam[1]
+    g_tau = g_tau + sum(Minv.T @ (lam[2][2 * k:2 * k + 2] - lam[3][2 * k:2 * k + 2]) for k in range(3))
+    mu = 2 * w * s - lam[2] - lam[3]
+    tmax = qp.tau_max
+    comp = [lam[0] * (tmax - tau), lam[1] * (tau + tmax), lam[2] * (qp.hi.value + s - a3),
+            lam[3] * (a3 - qp.lo.value + s), mu * s]
+    scale = 1.0 + np.max(np.abs(2 * Minv.T @ (a - qp.a_nom.value)))
+    return (float(np.max(np.abs(g_tau))) / scale, float(np.min(mu)) / scale,
+            max(float(np.max(np.abs(c))) for c in comp) / scale, min(float(np.min(x)) for x in lam))
+
+
 def test_qp_matches_direct_solver_and_satisfies_kkt():
     """cvxpy (Clarabel) and OSQP solve the same QP: same torque; and the cvxpy optimum
-    satisfies stationarity with the reported duals."""
+    satisfies the KKT conditions with the reported duals: stationarity, primal and dual
+    feasibility, complementary slackness."""
     cv = make_method("qp", PAPER_ARM, PAPER_HIGH, 1e-3)
     dr = make_method("qp-direct", PAPER_ARM, PAPER_HIGH, 1e-3)
     n_active = 0
+    n_bound = 0
     for st, ref in _states(40, seed=5):
         a = cv.step(st, ref)
         b = dr.step(st, ref)
         assert np.allclose(a.tau, b.tau, atol=2e-4), (a.tau, b.tau)
-        # KKT: stationarity of the Lagrangian in τ, complementary slackness, dual feasibility.
-        prob = cv.prob
-        assert prob.status == "optimal"
-        for c in prob.constraints:
-            assert np.all(np.asarray(c.dual_value) >= -1e-7)
-            viol = np.asarray(c.violation())
-            assert np.all(viol <= 1e-6)
-            assert abs(float(np.sum(np.asarray(c.dual_value) * np.asarray(c.residual if hasattr(c, "residual") else 0)))) < 1e-5
+        assert cv.prob.status == "optimal"
+        for c in cv.prob.constraints:
+            assert np.all(np.asarray(c.violation()) <= 1e-6)
+        assert np.all(cv.s.value >= -1e-9)
+        stat, mu_min, comp, dual_min = _kkt_residuals(cv)
+        assert stat < 1e-5, stat
+        assert mu_min > -1e-5 and dual_min > -1e-7, (mu_min, dual_min)
+        assert comp < 1e-5, comp
         n_active += int(np.any(np.abs(cv.s.value) > 1e-6))
+        n_bound += int(np.any(np.abs(a.tau) > np.array(PAPER_HIGH.tau_max) * (1 - 1e-6)))
     assert n_active > 0, "some test states must make the penalties active"
+    assert n_bound > 0, "some test states must put the torque on its bound"
+
+
+def test_kkt_residuals_detect_a_wrong_point():
+    """The check above can fail: perturb the optimum and stationarity breaks."""
+    cv = make_method("qp", PAPER_ARM, PAPER_HIGH, 1e-3)
+    st, ref = next(iter(_states(1, seed=5)))
+    cv.step(st, ref)
+    assert _kkt_residuals(cv)[0] < 1e-5
+    cv.tau.value = cv.tau.value + np.array([1e-2, -1e-2])
+    assert _kkt_residuals(cv)[0] > 1e-4
 
 
 def test_qp_weights_trade_safety_against_tracking():

@@ -12,6 +12,7 @@ from bench.bench import make_tasks, run_bench
 from bench.cli import main as cli
 from bench.report import build_report, load_results
 from bench.scenarios import ScenarioError, load_scenarios
+from guard.layout import P_G1, P_G2
 from guard.metrics import compute_metrics, torque_sign_flips
 
 TINY = """
@@ -60,6 +61,8 @@ def test_library_loads_and_covers_the_required_scenarios():
     ("reference = { profile = \"paper\" }\nwobble = 1", "wobble"),
     ("reference = { profile = \"paper\" }\nseed = 1.5", "seed"),
     ("reference = { profile = \"paper\" }\nnoise_std = -1", "noise_std"),
+    ("reference = { profile = \"paper\" }\nlimits = \"paper-medium\"", "preset"),
+    ("reference = { profile = \"paper\" }\nplant_mass_factor = 0", "plant_mass_factor"),
 ])
 def test_bad_scenario_files_name_the_field(tmp_path, patch, field):
     f = tmp_path / "s.toml"
@@ -89,7 +92,8 @@ def test_randomized_scenarios_are_data_seeded_feasible_and_cover_the_space(tmp_p
         assert np.all(np.array(lim.q_min) < sc.q0) and np.all(np.array(sc.q0) < lim.q_max)
         # the torque limits hold the arm against gravity anywhere, with 50 % to spare
         m = sc.arm.model_vector()
-        assert lim.tau_max[0] >= 1.5 * (abs(m[3]) + abs(m[4])) and lim.tau_max[1] >= 1.5 * abs(m[4])
+        g1, g2 = abs(m[P_G1]), abs(m[P_G2])
+        assert lim.tau_max[0] >= 1.5 * (g1 + g2) and lim.tau_max[1] >= 1.5 * g2
         v = np.array([sc.reference(t)[1] for t in np.arange(0, sc.t_end, 0.01)])
         assert np.all(np.abs(v) <= np.array(lim.v_max))
         # a stop inside the limits exists from the start (witnessed by braking)
@@ -261,3 +265,12 @@ def test_report_page_renders_in_headless_chromium(small_results, tmp_path):
     from matplotlib.image import imread
     img = imread(png)
     assert img.shape[0] >= 2000 and img[..., :3].std() > 0.05, "a real page, not a blank one"
+
+
+def test_library_takes_the_paper_numbers_from_the_library_records():
+    from guard.params import PAPER_ARM, PAPER_HIGH, PAPER_LOW
+    lib = load_scenarios()
+    assert lib["paper-high"][0].arm == PAPER_ARM and lib["paper-high"][0].limits == PAPER_HIGH
+    assert lib["paper-low"][0].limits == PAPER_LOW and lib["sine-low"][0].limits == PAPER_LOW
+    mm = lib["mismatch"][0]
+    assert mm.model == PAPER_ARM and mm.arm == PAPER_ARM.scaled(1.05)

@@ -64,7 +64,10 @@ def test_critical_damping_checked_with_control_damp(kp):
 
 
 def test_under_and_over_damping_detected():
-    assert not closed_loop(400.0, 30.0).critically_damped
-    assert np.all(closed_loop(400.0, 30.0).zeta < 1)
+    under, over = closed_loop(400.0, 30.0), closed_loop(400.0, 60.0)
+    assert not under.critically_damped and np.all(under.zeta < 1) and under.damping_ratio < 1
+    # over-damped: control.damp says ζ = 1 for each real pole; the loop's ζ is 1.5
+    assert np.allclose(over.zeta, 1.0) and np.all(over.poles.imag == 0)
+    assert not over.critically_damped and math.isclose(over.damping_ratio, 1.5, rel_tol=1e-9)
     with pytest.raises(ValueError, match="kp"):
         critical_kv(-1.0)

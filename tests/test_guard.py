@@ -147,7 +147,8 @@ def test_external_nominal_torque_is_used():
 def test_api_hygiene_frozen_records_and_clear_errors():
     for cls in (Command, State, Reference, GuardParams):
         assert dataclasses.is_dataclass(cls) and cls.__dataclass_params__.frozen
-        assert cls.__doc__
+        # dataclasses always get a generated docstring (the signature): require a real one
+        assert cls.__doc__ and not cls.__doc__.startswith(cls.__name__ + "("), cls
     with pytest.raises(ValueError, match="kp"):
         GuardParams(kp=0.0)
     with pytest.raises(ValueError, match="objective"):
@@ -156,7 +157,9 @@ def test_api_hygiene_frozen_records_and_clear_errors():
         IntervalGuard(PAPER_ARM, PAPER_HIGH, -1.0)
     import guard
     for n in guard.__all__:
-        assert getattr(guard, n).__doc__ or not callable(getattr(guard, n))
+        obj = getattr(guard, n)
+        if isinstance(obj, type):
+            assert obj.__doc__ and not obj.__doc__.startswith(n + "("), n
 
 
 def test_numba_cache_folder_is_shared_with_child_processes_not_nested():
