@@ -13,28 +13,15 @@ import zipfile
 
 import numpy as np
 
-__all__ = ["run_ssp_libcosim", "CosimResult"]
+from .ssp import HostResult
 
-
-class CosimResult:
-    """Per-step values after each step: ``t`` (N,) and named columns ``comp.var`` (N,)."""
-
-    def __init__(self, t, cols):
-        self.t = np.asarray(t)
-        self.cols = {k: np.asarray(v) for k, v in cols.items()}
-
-    def __getitem__(self, name):
-        return self.cols[name]
-
-    @property
-    def max_violation_rad(self) -> float:
-        return float(np.max(self.cols["arm.violation"]))
+__all__ = ["run_ssp_libcosim"]
 
 
 WATCH = {"arm": ("q1", "q2", "dq1", "dq2", "violation"), "guard": ("tau1", "tau2")}
 
 
-def run_ssp_libcosim(ssp_path, t_end: float = 5.0, dt: float = 1e-3) -> CosimResult:
+def run_ssp_libcosim(ssp_path, t_end: float = 5.0, dt: float = 1e-3) -> HostResult:
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
     from libcosimpy.CosimObserver import CosimObserver
@@ -66,4 +53,4 @@ def run_ssp_libcosim(ssp_path, t_end: float = 5.0, dt: float = 1e-3) -> CosimRes
                     cols[f"{comp}.{name}"].append(v)
         ex.stop() if hasattr(ex, "stop") else None
         del obs, ex
-    return CosimResult(t, cols)
+    return HostResult("libcosim", np.asarray(t), {k: np.asarray(v) for k, v in cols.items()})

@@ -5,36 +5,25 @@ engine), a fourth independent FMI host. Imported late: ``ecospy`` is an optional
 ecos reads the SSP itself but applies a parameter set (``resources/guard.ssv``) only when
 asked, ``init(parameter_set="guard")``; a plain ``init()`` runs the FMUs with their default
 parameters, which is what most users will do, so the guard's defaults must be safe.
-ecos steps every FMU on the values of the previous communication point (Jacobi).
+ecos steps every FMU on the values of the previous communication point (Jacobi). Like
+libcosim and unlike fmpy (whose connectors all start at 0), it propagates the connected
+outputs during initialization, so the guard's first torque answers the arm's true initial
+state (tested in ``tests/test_fmu.py``).
 """
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["run_ssp_ecos", "EcosResult"]
+from .ssp import HostResult
+
+__all__ = ["run_ssp_ecos"]
 
 WATCH = ("arm::q1", "arm::q2", "arm::dq1", "arm::dq2", "arm::violation", "guard::tau1",
          "guard::tau2", "guard::mode")
 
 
-class EcosResult:
-    """Values after each step: ``t`` (N,) and columns named ``comp::var`` (N,)."""
-
-    def __init__(self, t, cols, delay_steps: int):
-        self.t = np.asarray(t)
-        self.cols = {k: np.asarray(v) for k, v in cols.items()}
-        self.delay_steps = delay_steps
-
-    def __getitem__(self, name):
-        return self.cols[name]
-
-    @property
-    def max_violation_rad(self) -> float:
-        return float(np.max(self.cols["arm::violation"]))
-
-
 def run_ssp_ecos(ssp_path, t_end: float = 5.0, dt: float = 1e-3,
-                 parameter_set: str | None = None) -> EcosResult:
+                 parameter_set: str | None = None) -> HostResult:
     """Simulate the SSP for ``t_end`` [s] at step ``dt`` [s]; ``parameter_set`` (e.g.
     ``"guard"``) is passed to ``init``, ``None`` runs the FMUs' defaults."""
     from ecospy import EcosSimulation
@@ -53,4 +42,4 @@ def run_ssp_ecos(ssp_path, t_end: float = 5.0, dt: float = 1e-3,
             for name in WATCH:
                 cols[name].append(sim.get_integer(name) if name.endswith("mode") else sim.get_real(name))
         sim.terminate()
-    return EcosResult(t, cols, delay)
+    return HostResult("ecos", np.asarray(t), {k: np.asarray(v) for k, v in cols.items()}, delay)

@@ -14,10 +14,12 @@ What fmpy does, stated (and tested) rather than assumed:
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 
 import numpy as np
 
-__all__ = ["guard_parameter_set", "run_ssp_fmpy", "SSPResult"]
+__all__ = ["guard_parameter_set", "run_ssp_fmpy", "HostResult"]
 
 
 def guard_parameter_set(ssp_path):
@@ -30,26 +32,31 @@ def guard_parameter_set(ssp_path):
     return ps
 
 
-class SSPResult:
-    """fmpy's result array with the time column corrected to the values' own time."""
+@dataclass(frozen=True)
+class HostResult:
+    """What an FMI host recorded: the time of each row [s] (the values' own time) and
+    columns named ``comp.var`` (or ``comp::var`` for ecos), shape (N,) each."""
 
-    def __init__(self, rows: np.ndarray, dt: float):
-        self.raw = rows
-        self.dt = dt
-        self.t = rows["time"] + dt
+    host: str
+    t: np.ndarray
+    cols: dict
+    #: The guard's ``delay_steps`` as the host initialized it, when read back.
+    delay_steps: int | None = None
 
     def __getitem__(self, name):
-        return self.raw[name]
+        return self.cols[name]
 
     @property
     def max_violation_rad(self) -> float:
-        return float(np.max(self.raw["arm.violation"]))
+        key = next(k for k in self.cols if k.endswith("violation") and k.startswith("arm"))
+        return float(np.max(self.cols[key]))
 
 
 def run_ssp_fmpy(ssp_path, t_end: float = 5.0, dt: float = 1e-3,
-                 with_parameter_set: bool = True) -> SSPResult:
+                 with_parameter_set: bool = True) -> HostResult:
     from fmpy.ssp.simulation import simulate_ssp
 
     kw = {"parameter_set": guard_parameter_set(ssp_path)} if with_parameter_set else {}
     rows = simulate_ssp(str(ssp_path), start_time=0.0, stop_time=t_end, step_size=dt, **kw)
-    return SSPResult(rows, dt)
+    # fmpy stamps a row with the time the step started, its values are the step's end
+    return HostResult("fmpy", rows["time"] + dt, {n: rows[n] for n in rows.dtype.names})

@@ -118,7 +118,7 @@ def test_libcosim_runs_the_ssp_and_differs_from_fmpy_only_by_initialization(fmu_
     # libcosim initializes the guard's inputs from the connected outputs: its first torque
     # is the guard's answer for the arm's true initial state.
     sc = get_scenario("paper-high")
-    g = IntervalGuard(sc.model, sc.limits, 1e-3, GuardParams(delay_steps=1, kv=40.0))
+    g = IntervalGuard(sc.model, sc.limits, 1e-3, GuardParams(delay_steps=1))
     r0 = sc.reference(0.0)
     first = g.step(State(np.array(sc.q0), np.array(sc.dq0)), Reference(*r0)).tau
     assert np.allclose([c["guard.tau1"][0], c["guard.tau2"][0]], first, atol=1e-12)
@@ -139,7 +139,8 @@ def test_ssp_as_is_under_fmpy_is_safe_with_default_parameters(fmu_dir):
 
 def test_ecos_runs_the_ssp_with_a_plain_init_and_stays_safe(fmu_dir):
     """ecos (a fourth host) applies guard.ssv only when asked: a plain init() runs the
-    guard's defaults, a Jacobi master. Both must be violation-free."""
+    guard's defaults, a Jacobi master. Both must be violation-free. Like libcosim and
+    unlike fmpy, ecos hands the guard the arm's true initial state at t = 0."""
     pytest.importorskip("ecospy", reason="ecospy (extra 'hosts') not installed")
     try:
         from fmu_src.ecos import run_ssp_ecos
@@ -148,6 +149,12 @@ def test_ecos_runs_the_ssp_with_a_plain_init_and_stays_safe(fmu_dir):
         pytest.skip(f"ecos cannot load here (apt-get install libtbb12): {e}")
     assert plain.delay_steps == -1 and plain.max_violation_rad == 0.0
     assert plain["arm::q1"].max() > 2.09
+    from guard import IntervalGuard, Reference, State
+    sc = get_scenario("paper-high")
+    first = IntervalGuard(sc.model, sc.limits, 1e-3).step(
+        State(np.array(sc.q0), np.array(sc.dq0)), Reference(*sc.reference(0.0))).tau
+    assert np.allclose([plain["guard::tau1"][0], plain["guard::tau2"][0]], first, atol=1e-12)
+    assert _ssp_fmpy(fmu_dir, 0.01)["guard.tau1"][0] == 0.0 != plain["guard::tau1"][0]
     bound = run_ssp_ecos(fmu_dir / "armguard.ssp", 2.0, 1e-3, parameter_set="guard")
     assert bound.delay_steps == 1 and bound.max_violation_rad == 0.0
 
