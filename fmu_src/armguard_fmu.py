@@ -1,4 +1,5 @@
-"""ArmGuard.fmu: the interval guard as an FMI 2.0 co-simulation slave (thin adapter)."""
+"""ArmGuard.fmu: the interval guard as an FMI 2.0 co-simulation slave (thin adapter; its
+contract is docs/design.md §9)."""
 import math
 
 import scipy.linalg  # noqa: F401  - loaded before numba does it lazily (host abort at exit, docs/design.md §10)

@@ -95,7 +95,7 @@ class ArmguardSlave(Fmi2Slave):
             assert unit in UNITS, unit
             self._units[name] = unit
 
-    # --- FMU state -----------------------------------------------------------------------
+    # --- FMU state (docs/design.md §9) ------------------------------------------------------
     # A state is a JSON mapping of variable values plus the adapter's own extras (keys
     # starting with "_", listed in STATE_EXTRAS). Restoring one checks all of it before
     # applying any of it; a bad state is logged and answered with fmi2Error (the patched

@@ -312,8 +312,9 @@ def plan_excursion(P, q1, q2, v1, v2, t1, t2):
 
 @njit(cache=True)
 def fallback_torque(P, q1, q2, v1, v2):
-    """Mode 2: of the braking policy and the two emergency brakings (each followed by the
-    braking policy), the torque whose plan goes least far beyond a limit."""
+    """Mode 2 (docs/design.md §6): of the braking policy and the two emergency brakings
+    (each followed by the braking policy), the torque whose plan goes least far beyond a
+    limit."""
     bt1, bt2 = backup_torque(P, q1, q2, v1, v2)
     best = plan_excursion(P, q1, q2, v1, v2, bt1, bt2)
     if best <= 0.0:

@@ -9,6 +9,8 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from .gains import critical_kv
+
 __all__ = ["ArmParams", "Limits", "GuardParams", "PAPER_ARM", "PAPER_HIGH", "PAPER_LOW",
            "LIMIT_PRESETS"]
 
@@ -191,7 +193,7 @@ class GuardParams:
 
     @property
     def kv_eff(self) -> float:
-        return 2.0 * math.sqrt(self.kp) if self.kv is None else float(self.kv)
+        return critical_kv(self.kp) if self.kv is None else float(self.kv)
 
 
 #: The paper's arm and its two torque-limit cases (Section V): the one place these numbers
