@@ -170,7 +170,7 @@ def param_vector(arm: ArmParams, limits: Limits, dt: float,
     P[L.P_CBRAKE] = 0.25
     P[L.P_VREST] = 1e-6
     P[L.P_HSTEPS] = min(20000, math.ceil(10.0 / dt))
-    P[L.P_LSITER] = 8
+    P[L.P_LSITER] = 5
     P[L.P_ROLLOUT] = 1.0
     P[L.P_MSLACK] = 1e-8
     return P

@@ -455,10 +455,10 @@ def goal_torque(P, s, wt1, wt2):
 
 
 @njit(cache=True)
-def toward_goal(P, s, wt1, wt2, xj, bj, timing):
+def toward_goal(P, s, wt1, wt2, xj, bj, timing, try_goal=True):
     """Line search between the backup torque (certified through the previous step's plan)
     and the goal torque: the most of the goal the plan allows, then each joint pushed on
-    alone when one is blocked.
+    alone when one is blocked. ``try_goal`` False: the goal itself is known to fail.
 
     Returns ``(have, t1, t2, w1, w2, objective, boxes)``; ``have`` is False only when the
     backup torque itself is not certified.
@@ -470,7 +470,7 @@ def toward_goal(P, s, wt1, wt2, xj, bj, timing):
     g1, g2, ga1, ga2 = goal_torque(P, s, wt1, wt2)
     slo = 0.0
     shi = 1.0
-    for it in range(int(P[P_LSITER])):
+    for it in range(0 if try_goal else 1, int(P[P_LSITER])):
         x = 1.0 if it == 0 else 0.5 * (slo + shi)
         boxes += 1
         if _accept_at(P, s, ub1 + x * (g1 - ub1), ub2 + x * (g2 - ub2), xj, bj, timing):
@@ -519,20 +519,30 @@ def guard_kernel(P, q1, q2, dq1, dq2, tn1, tn2, qn1, qn2, pu1, pu2, timing):
     if _accept_at(P, s, tc1, tc2, xj, bj, timing):
         w1, w2 = _velocity_of(P, s, tc1, tc2)
         return tc1, tc2, MODE_NOMINAL, 0, w1, w2
+    wt1, wt2 = target_velocity(P, s, tn1, tn2, qn1, qn2)
+    boxes = 0
+    if P[P_ROLLOUT] != 0.0:
+        # The goal (the realizable acceleration nearest the target) is the best any search
+        # could return: when it is accepted, no search is needed.
+        g1, g2, _, _ = goal_torque(P, s, wt1, wt2)
+        boxes += 1
+        if _accept_at(P, s, g1, g2, xj, bj, timing):
+            w1, w2 = _velocity_of(P, s, g1, g2)
+            return g1, g2, MODE_RESCHEDULED, boxes, w1, w2
     zn = zoh_step(P, q1, q2, dq1, dq2, tc1, tc2, P[P_DT], int(P[P_NSUB]))
     cq, cv = corrections(P, s, tc1, tc2, zn)
     box = initial_box(P, s, cq, cv)
-    wt1, wt2 = target_velocity(P, s, tn1, tn2, qn1, qn2)
     ray = ray_candidate(P, s, cq, cv)
-    have, bt1, bt2, bw1, bw2, bobj, boxes = rescheduled(P, s, cq, cv, box, wt1, wt2, ray,
-                                                        xj, bj, timing)
+    have, bt1, bt2, bw1, bw2, bobj, nb = rescheduled(P, s, cq, cv, box, wt1, wt2, ray,
+                                                     xj, bj, timing)
+    boxes += nb
     if P[P_ROLLOUT] == 0.0:
         if not have:
             ok, t1, t2 = _foil_ray(P, s, ray)
             if ok:
                 return t1, t2, MODE_RESCHEDULED, boxes, ray[0], ray[1]
     else:
-        ok, t1, t2, c1, c2, obj, nb = toward_goal(P, s, wt1, wt2, xj, bj, timing)
+        ok, t1, t2, c1, c2, obj, nb = toward_goal(P, s, wt1, wt2, xj, bj, timing, False)
         boxes += nb
         if ok and obj < bobj:
             have = True
