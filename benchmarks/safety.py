@@ -48,7 +48,19 @@ def summarize(folder: Path, label: str, wall_s: float | None = None) -> dict:
             "per_dt": per_dt, "wall_s": wall_s}
 
 
+def _commit() -> str:
+    """The commit the guard ran at (``+dirty`` when the tree had changes): a summary is only
+    evidence for the code it was measured on."""
+    import subprocess
+    git = ["git", "-C", str(ROOT)]
+    head = subprocess.run(git + ["rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
+    dirty = subprocess.run(git + ["status", "--porcelain", "--", "guard"], capture_output=True,
+                           text=True).stdout.strip()
+    return head + ("+dirty" if dirty else "")
+
+
 def _store(out: Path, entry: dict) -> None:
+    entry["commit"] = _commit()
     out.parent.mkdir(parents=True, exist_ok=True)
     data = json.loads(out.read_text()) if out.exists() else []
     data = [d for d in data if d.get("label") != entry["label"]] + [entry]
