@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 
@@ -15,8 +16,9 @@ from guard.search import computed_torque
 __all__ = ["Baseline", "conservative_deceleration", "quiet_solve"]
 
 
-def quiet_solve(solver):
-    """``solver.solve()`` with OSQP's C-level "Polishing not needed" line kept off stdout.
+def quiet_solve(solver, owner=None):
+    """``solver.solve()`` with OSQP's C-level "Polishing not needed" line kept off stdout;
+    the solve alone is timed into ``owner._solve_us`` [µs] (the decision time).
 
     OSQP prints it with ``printf`` even when ``verbose=False``; only the file descriptor can
     be silenced. Adaptive ρ is set to a fixed interval by the callers, so that a solve
@@ -29,7 +31,11 @@ def quiet_solve(solver):
     devnull = os.open(os.devnull, os.O_WRONLY)
     try:
         os.dup2(devnull, 1)
-        return solver.solve(raise_error=False)
+        t0 = time.perf_counter_ns()
+        res = solver.solve(raise_error=False)
+        if owner is not None:
+            owner._solve_us = (time.perf_counter_ns() - t0) * 1e-3
+        return res
     finally:
         os.dup2(saved, 1)
         os.close(saved)
@@ -102,14 +108,17 @@ class Baseline:
         if bad:
             tau = safe_torque(self.P, q, dq)
             return Command(tau, Mode.BAD_INPUT, 0, tau, bad)
+        t0 = time.perf_counter_ns()
         out = self.control(q, dq, ref)
+        decide = (time.perf_counter_ns() - t0) * 1e-3
         raw, mode = (out if isinstance(out, tuple) else (out, None))
         raw = np.asarray(raw, float)
         tau = np.clip(raw, -self.tau_max, self.tau_max)
-        if mode is None:
-            n = self.nominal(q, dq, ref)
-            mode = Mode.NOMINAL if np.allclose(raw, n, rtol=0, atol=1e-12) else Mode.RESCHEDULED
-        return Command(tau, mode, 0, raw)
+        # Interventions are counted for every method alike from the recorded nominal torque
+        # (guard.metrics), not from a mode each method derives in its own timed step; a
+        # baseline reports only what it knows: a fallback (mode 2), else mode 0.
+        return Command(tau, Mode.NOMINAL if mode is None else mode, 0, raw, "",
+                       getattr(self, "_solve_us", decide))
 
     def warmup(self) -> None:
         """Compile (or load) every numba kernel the method may call, outside the timed steps:

@@ -72,7 +72,7 @@ class CBFQP(Baseline):
         u = np.concatenate([self.tau_max - h, hi])
         a_nom = self.nominal_acceleration(q, dq, ref)
         self.solver.update(q=-2.0 * a_nom, l=l, u=u, Ax=self._A[self._rows, self._cols])
-        res = quiet_solve(self.solver)
+        res = quiet_solve(self.solver, self)
         if res.info.status_val not in (1, 2):  # infeasible or failed: reported fallback
             return np.array(backup_torque(self.P, q[0], q[1], dq[0], dq[1])), Mode.FALLBACK
         return M @ res.x + h

@@ -11,6 +11,7 @@ method's cost from cvxpy's overhead.
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 
@@ -93,7 +94,10 @@ class WeightedQP(_QPBase):
         b = acceleration_bounds(q, dq, self.limits, self.dt, self.a_brake)
         self.lo.value = np.concatenate([b[k][0] for k in ("pos", "vel", "stop")])
         self.hi.value = np.concatenate([b[k][1] for k in ("pos", "vel", "stop")])
+        t0 = time.perf_counter_ns()
         self.prob.solve(solver=self.solver, warm_start=True)
+        # the decision: the solve call (cvxpy's parametrized reduction and Clarabel)
+        self._solve_us = (time.perf_counter_ns() - t0) * 1e-3
         if self.tau.value is None:
             from guard.guard import Mode
             from guard.backup import backup_torque
@@ -162,7 +166,7 @@ class WeightedQPDirect(_QPBase):
         qv = np.zeros(8)
         qv[0:2] = -2.0 * a_nom
         self.solver.update(q=qv, l=l, u=u, Ax=A[self._rows, self._cols])
-        res = quiet_solve(self.solver)
+        res = quiet_solve(self.solver, self)
         if res.info.status_val not in (1, 2):  # solved, solved inaccurate
             from guard.guard import Mode
             from guard.backup import backup_torque

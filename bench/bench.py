@@ -111,7 +111,9 @@ def run_task(task: Task) -> dict:
         k = slice(None, None, TRACE_EVERY)
         out["trace"] = {"t": tr.t[k], "q": tr.q[k], "dq": tr.dq[k], "q_ref": tr.q_ref[k],
                         "dq_ref": tr.dq_ref[k], "tau": tr.tau[k], "xy": tr.xy[k],
-                        "mode": tr.mode[k], "step_us": tr.step_us.astype(np.float32)}
+                        "mode": tr.mode[k], "step_us": tr.step_us.astype(np.float32),
+                        "decide_us": (tr.decide_us if tr.decide_us is not None
+                                      else np.full_like(tr.step_us, np.nan)).astype(np.float32)}
     return out
 
 

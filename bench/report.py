@@ -27,9 +27,11 @@ COLS = (("max_violation_rad", "max violation [rad]", "{:.3g}"),
         ("interventions", "interventions", "{:d}"),
         ("fallbacks", "fallbacks", "{:d}"),
         ("chatter", "torque flips/s", "{:.1f}"),
-        ("step_us_p50", "p50 [µs]", "{:.1f}"),
-        ("step_us_p99", "p99 [µs]", "{:.1f}"),
-        ("step_us_max", "max [µs]", "{:.0f}"))
+        ("decide_us_p50", "decision p50 [µs]", "{:.1f}"),
+        ("decide_us_p99", "decision p99 [µs]", "{:.1f}"),
+        ("step_us_p50", "step p50 [µs]", "{:.1f}"),
+        ("step_us_p99", "step p99 [µs]", "{:.1f}"),
+        ("step_us_max", "step max [µs]", "{:.0f}"))
 
 
 def load_results(out: Path) -> list[dict]:
@@ -94,7 +96,9 @@ def _ratio_extra(rows):
     g = ref.get("interval")
     if g is None:
         return ()
-    return (("p99 vs interval", lambda r: f"{r['step_us_p99'] / g['step_us_p99']:.2g}×"),)
+    return (("decision p99 vs interval",
+             lambda r: f"{r['decide_us_p99'] / g['decide_us_p99']:.2g}×"),
+            ("step p99 vs interval", lambda r: f"{r['step_us_p99'] / g['step_us_p99']:.2g}×"))
 
 
 def _traces(out: Path, scenario):
@@ -211,16 +215,28 @@ def _fig_latency(figdir, out):
     data = {}
     for sc in ("paper-high", "paper-low"):
         for g, d in _traces(out, sc).items():
-            data.setdefault(g, []).append(d["step_us"])
+            dec = d["decide_us"] if "decide_us" in d else np.full_like(d["step_us"], np.nan)
+            data.setdefault(g, []).append((d["step_us"], dec))
     if not data:
         return None
     gs = _sort_guards(data)
-    fig, ax = plt.subplots(figsize=(8, 4.5))
-    ax.boxplot([np.concatenate(data[g]) for g in gs], whis=(1, 99), showfliers=False)
+    fig, ax = plt.subplots(figsize=(9, 4.8))
+    for k, (label, colour) in enumerate((("whole step() call", "tab:blue"),
+                                         ("decision alone (kernel / solver)", "tab:orange"))):
+        vals = [np.concatenate([x[k] for x in data[g]]) for g in gs]
+        vals = [v[np.isfinite(v)] if np.isfinite(v).any() else np.array([np.nan]) for v in vals]
+        pos = np.arange(1, len(gs) + 1) + (k - 0.5) * 0.35
+        bp = ax.boxplot(vals, positions=pos, widths=0.3, whis=(1, 99), showfliers=False,
+                        patch_artist=True)
+        for b in bp["boxes"]:
+            b.set_facecolor(colour)
+            b.set_alpha(0.5)
+        ax.plot([], [], color=colour, lw=8, alpha=0.5, label=label)
     ax.set_xticks(range(1, len(gs) + 1), gs, rotation=20)
     ax.set_yscale("log")
-    ax.set_ylabel("per-step compute time [µs] (box: quartiles, whiskers: p1–p99)")
-    ax.set_title("Per-step time, paper-high + paper-low at 1 ms, one run, same machine")
+    ax.set_ylabel("per-step time [µs] (box: quartiles, whiskers: p1–p99)")
+    ax.set_title("Per-step time, paper-high + paper-low at 1 ms, one run, same timed path")
+    ax.legend(loc="upper left", fontsize=8)
     ax.grid(alpha=0.3, which="both")
     fig.tight_layout()
     p = figdir / "latency.png"
@@ -291,9 +307,14 @@ ASSUMPTIONS = """\
   [t, t+δt]). All methods share the computed-torque law (kp = {kp:g} 1/s², kv = {kv:g} 1/s,
   critically damped, checked with `control.damp`) and the same model (exact, except the
   `mismatch` scenario, where the plant is 5 % heavier; the certificate then proves nothing).
-- Per-step times are wall-clock around each method's `step()` call in Python, measured in
-  one run on this shared 2-core machine (numba kernels compiled before timing). Ratios are
-  taken within one run. They are noisy; compare orders of magnitude.
+- Per-step times are wall-clock, measured in one run on this shared 2-core machine (numba
+  kernels compiled before timing), for every method on the same path: "step" is the whole
+  `step()` call from the same simulator loop (input checks, the method, the Command);
+  "decision" is the method's own core alone (the guard's compiled kernel; the QP's solve
+  call; a law's evaluation). Ratios are taken within one run; compare orders of magnitude.
+- Interventions are counted alike for every method: steps whose applied torque differs from
+  the nominal law's (clipped to the limits) by more than 1e-6 τ_max on a joint, the nominal
+  recorded outside the timed call.
 - Chatter counts torque sign changes per second (each joint, ignoring |τ| below 1 % of τ_max).
 - The certificate assumes the measured state is the true one. Measurement noise (the `noise`
   scenario) is outside what it proves: there every method, the guard included, violates.

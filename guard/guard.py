@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import enum
 import math
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -65,6 +66,9 @@ class Command:
         What the method asked for before clipping to the limits [N·m].
     note : str
         Why the input was rejected (mode 3), else empty.
+    decide_us : float
+        Time of the method's own decision [µs]: the compiled guard kernel, or a baseline's
+        solver or law, without the shared input checks and record keeping (NaN if not timed).
     """
 
     tau: np.ndarray
@@ -72,6 +76,7 @@ class Command:
     boxes: int = 0
     tau_raw: np.ndarray | None = None
     note: str = ""
+    decide_us: float = float("nan")
 
 
 def max_acceleration(arm: ArmParams, limits: Limits, n: int = 73) -> float:
@@ -268,12 +273,14 @@ class IntervalGuard:
                 q1, q2, v1, v2, *_ = zoh_step(P, q1, q2, v1, v2, t1, t2, self.dt,
                                               int(P[L.P_NSUB]))
                 shift += self.dt
+        t0 = time.perf_counter_ns()
         t1, t2, mode, boxes, raw1, raw2 = guard_step(self.P, q1, q2, v1, v2, r, tn1, tn2,
                                                      use_tn, shift, *self._last, self.timing)
+        decide = (time.perf_counter_ns() - t0) * 1e-3
         self._remember(q1, q2, v1, v2, t1, t2)
         if self._pending:
             self._pending = self._pending[1:] + [(t1, t2)]
-        return Command(np.array((t1, t2)), _MODES[mode], boxes, np.array((raw1, raw2)))
+        return Command(np.array((t1, t2)), _MODES[mode], boxes, np.array((raw1, raw2)), "", decide)
 
     def memory(self) -> dict:
         """What the guard remembers between steps (for FMU state save/restore), as plain data."""

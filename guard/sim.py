@@ -72,7 +72,9 @@ class Trace:
 
     Arrays: ``t`` (N,) [s]; ``q, dq, q_ref, dq_ref`` (N, 2); ``tau, tau_raw`` (N, 2) [N·m]
     (NaN in the last row); ``mode, boxes`` (N,) (−1/0 in the last row); ``xy`` (N, 2) [m];
-    ``violation`` (N,) [rad]; ``step_us`` (N−1,) controller time per step [µs].
+    ``violation`` (N,) [rad]; ``step_us`` (N−1,) time of the whole ``step()`` call [µs];
+    ``tau_nom`` (N, 2) the nominal law's torque at the measured state, recorded outside the
+    timed call (None where unknown); ``decide_us`` (N−1,) the method's decision alone [µs].
     """
 
     t: np.ndarray
@@ -88,11 +90,14 @@ class Trace:
     violation: np.ndarray
     step_us: np.ndarray
     limits: Limits = field(repr=False, default=None)
+    tau_nom: np.ndarray | None = field(repr=False, default=None)
+    decide_us: np.ndarray | None = field(repr=False, default=None)
 
     def metrics(self) -> Metrics:
         L = self.limits
         return compute_metrics(self.t, self.q, self.q_ref, self.tau, self.tau_raw, self.mode,
-                               self.step_us, self.violation, L.q_min, L.q_max, L.tau_max)
+                               self.step_us, self.violation, L.q_min, L.q_max, L.tau_max,
+                               tau_nom=self.tau_nom, decide_us=self.decide_us)
 
     COLUMNS = ("t", "q1", "q2", "dq1", "dq2", "q1_ref", "q2_ref", "dq1_ref", "dq2_ref",
                "tau1", "tau2", "tau1_raw", "tau2_raw", "mode", "boxes", "x", "y", "violation")
@@ -132,6 +137,8 @@ def simulate(controller, plant: Plant, reference, dt: float, t_end: float,
     XY = np.empty((n + 1, 2))
     VIO = np.zeros(n + 1)
     US = np.empty(n)
+    DEC = np.empty(n)
+    NOM = np.full((n + 1, 2), np.nan)
     VIO[0] = plant.violation(plant.q[0], plant.q[0], plant.q[1], plant.q[1])
     ref_now = reference(0.0)
     for k in range(n + 1):
@@ -151,6 +158,9 @@ def simulate(controller, plant: Plant, reference, dt: float, t_end: float,
         t0 = time.perf_counter_ns()
         cmd = controller.step(st, rf)
         US[k] = (time.perf_counter_ns() - t0) * 1e-3
+        DEC[k] = cmd.decide_us
+        if hasattr(controller, "nominal"):
+            NOM[k] = controller.nominal(q_meas, dq_meas, rf)
         TAU[k] = cmd.tau
         RAW[k] = cmd.tau if cmd.tau_raw is None else cmd.tau_raw
         MODE[k] = int(cmd.mode)
@@ -163,4 +173,5 @@ def simulate(controller, plant: Plant, reference, dt: float, t_end: float,
         ref_now = ref_next
         if progress is not None:
             progress(k)
-    return Trace(rows_t, Q, DQ, QR, DQR, TAU, RAW, MODE, BOX, XY, VIO, US, plant.limits)
+    return Trace(rows_t, Q, DQ, QR, DQR, TAU, RAW, MODE, BOX, XY, VIO, US, plant.limits,
+                 NOM if hasattr(controller, "nominal") else None, DEC)

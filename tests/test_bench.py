@@ -274,3 +274,24 @@ def test_library_takes_the_paper_numbers_from_the_library_records():
     assert lib["paper-low"][0].limits == PAPER_LOW and lib["sine-low"][0].limits == PAPER_LOW
     mm = lib["mismatch"][0]
     assert mm.model == PAPER_ARM and mm.arm == PAPER_ARM.scaled(1.05)
+
+
+def test_interventions_are_counted_alike_for_every_method():
+    """qp (cvxpy) and qp-direct (OSQP) solve one QP: the same torques, so the same count,
+    whatever each method would call an intervention itself; and the count is the steps whose
+    torque differs from the clipped nominal."""
+    from dataclasses import replace as _replace
+
+    from bench.runner import run
+    from bench.scenarios import get_scenario
+    from guard.metrics import interventions
+    sc = _replace(get_scenario("paper-high"), t_end=1.5)
+    a, b = run(sc, "qp").trace, run(sc, "qp-direct").trace
+    na, nb = a.metrics().interventions, b.metrics().interventions
+    assert na > 50 and abs(na - nb) <= 0.01 * na, (na, nb)
+    tm = np.array(sc.limits.tau_max)
+    nom = np.array([[0.5, 0.1], [9.0, 0.0], [0.2, 0.2]])
+    tau = np.array([[0.5, 0.1], [2.5, 0.0], [0.2, 0.3]])
+    assert interventions(tau, nom, tm) == 1          # saturation of the nominal is not one
+    n = run(sc, "none").trace
+    assert n.metrics().interventions == 0 and np.all(np.isfinite(n.decide_us))
