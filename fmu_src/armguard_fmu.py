@@ -8,6 +8,8 @@ from fmu_common import ArmguardSlave, arm_and_limits, declare_arm, guard_params,
 
 numba_cache_dir()
 
+from guard.guard import fill_reference  # noqa: E402
+
 _INPUTS = (("q1", "rad", "measured angle of joint 1"), ("q2", "rad", "measured angle of joint 2"),
            ("dq1", "rad/s", "measured speed of joint 1"), ("dq2", "rad/s", "measured speed of joint 2"),
            ("q1_ref", "rad", "reference angle of joint 1"), ("q2_ref", "rad", "reference angle of joint 2"),
@@ -42,7 +44,7 @@ class ArmGuard(ArmguardSlave):
         self.declare("int", "mode", 0, None, "0 nominal passed, 1 rescheduled, 2 fallback, 3 bad input", "output")
         self.declare("int", "boxes", 0, None, "boxes and points certified this step", "output")
         self._guard = None
-        self._state = self._ref = None
+        self._r = None
 
     def initialized(self) -> bool:
         return self._guard is not None
@@ -59,12 +61,9 @@ class ArmGuard(ArmguardSlave):
         try:
             self._guard = self._build(self.dt)
             self._guard.warmup()
-            from guard import Reference, State
             import numpy as np
-            # Reused every step: no per-step construction beyond the arrays' contents.
-            self._state = State(np.zeros(2), np.zeros(2))
-            self._ref = Reference(np.zeros(2), np.zeros(2), np.zeros(2))
-            self._ref_tn = Reference(np.zeros(2), np.zeros(2), np.zeros(2), tau_nom=np.zeros(2))
+            from guard.layout import R_SIZE
+            self._r = np.zeros(R_SIZE)   # reused every step: the guard's fast path reads it
         except Exception as e:  # noqa: BLE001
             self._guard = None
             self.error(f"ArmGuard: bad parameters: {e}")
@@ -98,19 +97,15 @@ class ArmGuard(ArmguardSlave):
                 return True
             if abs(step_size - self._guard.dt) > 1e-12 * max(1.0, step_size):
                 self._rebuild(step_size)
-            st, ref = self._state, (self._ref_tn if self.use_nominal_input else self._ref)
-            st.q[0], st.q[1], st.dq[0], st.dq[1] = self.q1, self.q2, self.dq1, self.dq2
-            ref.q[0], ref.q[1] = self.q1_ref, self.q2_ref
-            ref.dq[0], ref.dq[1] = self.dq1_ref, self.dq2_ref
-            ref.ddq[0], ref.ddq[1] = self.ddq1_ref, self.ddq2_ref
-            if ref.tau_nom is not None:
-                ref.tau_nom[0], ref.tau_nom[1] = self.tau1_nom, self.tau2_nom
-            cmd = self._guard.step(st, ref)
-            self.tau1, self.tau2 = float(cmd.tau[0]), float(cmd.tau[1])
-            self.mode = int(cmd.mode)
-            self.boxes = int(cmd.boxes)
-            if cmd.mode == 3:
-                self.warn(f"ArmGuard at t={current_time:.6g}: bad input: {cmd.note}; safe output (mode 3)")
+            r, h = self._r, self._guard.dt
+            fill_reference(r, self.q1_ref, self.q2_ref, self.dq1_ref, self.dq2_ref,
+                           self.ddq1_ref, self.ddq2_ref, h)
+            tn = (self.tau1_nom, self.tau2_nom) if self.use_nominal_input else None
+            t1, t2, mode, boxes, _, _, _, note = self._guard.step_raw(
+                float(self.q1), float(self.q2), float(self.dq1), float(self.dq2), r, tn)
+            self.tau1, self.tau2, self.mode, self.boxes = t1, t2, mode, boxes
+            if mode == 3:
+                self.warn(f"ArmGuard at t={current_time:.6g}: bad input: {note}; safe output (mode 3)")
         except Exception as e:  # noqa: BLE001 - never let an exception reach the host
             self._set_safe(f"internal error {type(e).__name__}: {e}")
         return True

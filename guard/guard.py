@@ -15,7 +15,7 @@ from .backup import backup_torque
 from .search import computed_torque, guard_step
 
 __all__ = ["Mode", "State", "Reference", "Command", "IntervalGuard", "default_margins",
-           "max_acceleration", "validate_inputs", "safe_torque"]
+           "max_acceleration", "validate_inputs", "safe_torque", "fill_reference"]
 
 
 class Mode(enum.IntEnum):
@@ -124,6 +124,19 @@ def validate_inputs(q, dq, limits: Limits, tol: float = POSITION_TOLERANCE) -> s
         if abs(dq[i]) > limits.v_max[i] * (1 + SPEED_TOLERANCE):
             return f"dq{i + 1}={dq[i]:.6g} rad/s beyond ±{limits.v_max[i]:.6g}"
     return ""
+
+
+def fill_reference(r, q1, q2, dq1, dq2, ddq1, ddq2, dt, qn1=None, qn2=None) -> None:
+    """Write a reference into the kernels' vector ``r`` (:data:`guard.layout.REF_FIELDS`);
+    without ``qn`` the position one step on is extrapolated with the acceleration."""
+    r[L.R_Q1], r[L.R_Q2] = q1, q2
+    r[L.R_DQ1], r[L.R_DQ2] = dq1, dq2
+    r[L.R_DDQ1], r[L.R_DDQ2] = ddq1, ddq2
+    if qn1 is None:
+        r[L.R_QN1] = q1 + dt * dq1 + 0.5 * dt * dt * ddq1
+        r[L.R_QN2] = q2 + dt * dq2 + 0.5 * dt * dt * ddq2
+    else:
+        r[L.R_QN1], r[L.R_QN2] = qn1, qn2
 
 
 def safe_torque(P, q, dq) -> np.ndarray:
@@ -244,25 +257,33 @@ class IntervalGuard:
         q1, q2 = float(state.q[0]), float(state.q[1])
         v1, v2 = float(state.dq[0]), float(state.dq[1])
         r = self._r
-        r[L.R_Q1], r[L.R_Q2] = ref.q
-        r[L.R_DQ1], r[L.R_DQ2] = ref.dq
-        r[L.R_DDQ1], r[L.R_DDQ2] = ref.ddq
-        if ref.q_next is None:
-            h = self.dt
-            r[L.R_QN1] = r[L.R_Q1] + h * r[L.R_DQ1] + 0.5 * h * h * r[L.R_DDQ1]
-            r[L.R_QN2] = r[L.R_Q2] + h * r[L.R_DQ2] + 0.5 * h * h * r[L.R_DDQ2]
-        else:
-            r[L.R_QN1], r[L.R_QN2] = ref.q_next
-        use_tn = ref.tau_nom is not None
-        tn1 = tn2 = 0.0
-        if use_tn:
-            tn1, tn2 = float(ref.tau_nom[0]), float(ref.tau_nom[1])
+        qn = (None, None) if ref.q_next is None else (ref.q_next[0], ref.q_next[1])
+        fill_reference(r, ref.q[0], ref.q[1], ref.dq[0], ref.dq[1], ref.ddq[0], ref.ddq[1],
+                       self.dt, *qn)
+        tn = None if ref.tau_nom is None else (float(ref.tau_nom[0]), float(ref.tau_nom[1]))
+        t1, t2, mode, boxes, raw1, raw2, decide, note = self.step_raw(q1, q2, v1, v2, r, tn)
+        return Command(np.array((t1, t2)), _MODES[mode], boxes, np.array((raw1, raw2)), note,
+                       decide)
+
+    def step_raw(self, q1: float, q2: float, v1: float, v2: float, r: np.ndarray,
+                 tau_nom: tuple | None = None) -> tuple:
+        """:meth:`step` on plain floats, for hosts that call it at every period (the FMU).
+
+        ``r`` is the reference vector (fields :data:`guard.layout.REF_FIELDS`, shape
+        ``(R_SIZE,)``), ``tau_nom`` an external nominal torque or None. Returns ``(tau1, tau2,
+        mode, boxes, tau1_raw, tau2_raw, decide_us, note)``; nothing is allocated on the way
+        but the tuple.
+        """
+        use_tn = tau_nom is not None
+        tn1, tn2 = tau_nom if use_tn else (0.0, 0.0)
         bad = validate_inputs((q1, q2), (v1, v2), self.limits)
         if not bad and not (math.isfinite(tn1) and math.isfinite(tn2)
                             and all(map(math.isfinite, r))):
             bad = "non-finite reference or nominal torque"
         if bad:
-            return self._safe_output((q1, q2), (v1, v2), bad)
+            tau = self._safe_output((q1, q2), (v1, v2), bad).tau
+            return (float(tau[0]), float(tau[1]), int(Mode.BAD_INPUT), 0, float(tau[0]),
+                    float(tau[1]), float("nan"), bad)
         if self.timing == 1:
             self._identify(q1, q2, v1, v2)
         shift = 0.0
@@ -280,7 +301,7 @@ class IntervalGuard:
         self._remember(q1, q2, v1, v2, t1, t2)
         if self._pending:
             self._pending = self._pending[1:] + [(t1, t2)]
-        return Command(np.array((t1, t2)), _MODES[mode], boxes, np.array((raw1, raw2)), "", decide)
+        return t1, t2, int(mode), int(boxes), raw1, raw2, decide, ""
 
     def memory(self) -> dict:
         """What the guard remembers between steps (for FMU state save/restore), as plain data."""
