@@ -1,9 +1,16 @@
-"""Latency benchmark of the interval guard (a script, not a timed test).
+"""Latency benchmark (a script, not a timed test): every number measured side by side in one
+run on this machine.
 
-Per-step guard time p50/p99/max over both paper scenarios at 1 ms, start-up cost (import,
-numba compile or cache load), and the same for the QP baselines side by side in this run.
+    python benchmarks/latency.py [--repeat 3] [--json reports/latency.json]
 
-    python benchmarks/latency.py [--repeat 3] [--json out.json]
+1. Start-up: a fresh process importing ``guard`` and running one step, with an empty numba
+   cache (compile) and with the cache that run wrote.
+2. Python API, paper-high and paper-low at 1 ms, closed loop: per method the whole
+   ``step()`` call and the decision alone (guard kernel, QP solve call), p50/p99/max; the
+   bare OSQP solve of the 2-variable QP timed beside them.
+3. Through ``ArmGuard.fmu`` in the fmpy master at δt ∈ {1, 2, 5, 10, 20} ms: ``doStep``
+   p50/p99/max and the first step, against the bare kernel on the same scenario.
+4. The 5 s paper co-simulation through the three FMUs: wall time of the loop.
 """
 from __future__ import annotations
 
@@ -15,6 +22,8 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
+
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
@@ -24,41 +33,35 @@ def startup(cache_dir: str | None) -> float:
     code = ("import time;t=time.perf_counter();import numpy as np;from guard import *;"
             "g=IntervalGuard(PAPER_ARM,PAPER_HIGH,1e-3);g.warmup();print(time.perf_counter()-t)")
     env = dict(os.environ)
+    env.pop("ARMGUARD_NUMBA_ROOT", None)
     if cache_dir:
         env["NUMBA_CACHE_DIR"] = cache_dir
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, cwd=ROOT)
     return float(r.stdout.strip().splitlines()[-1])
 
 
-def main() -> int:
-    import tempfile
+def pct(u) -> dict:
+    u = np.asarray(u, float)
+    u = u[np.isfinite(u)]
+    return {"n": int(u.size), "p50": round(float(np.percentile(u, 50)), 1),
+            "p99": round(float(np.percentile(u, 99)), 1), "max": round(float(u.max()), 1)}
 
-    import numpy as np
 
+def python_api(repeat: int) -> dict:
+    from baselines.qp import WeightedQPDirect
     from bench.runner import run
     from bench.scenarios import get_scenario
-
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--repeat", type=int, default=3)
-    ap.add_argument("--json", default=None)
-    a = ap.parse_args()
-    res = {}
-    with tempfile.TemporaryDirectory() as d:
-        res["startup_cold_s"] = round(startup(d), 3)      # empty cache: compile
-        res["startup_cached_s"] = round(startup(d), 3)    # cache written by the run before
-    per = {}
-    for method in ("interval", "qp-direct", "qp"):
-        us = []
-        for _ in range(a.repeat if method != "qp" else 1):
-            for name in ("paper-high", "paper-low"):
-                us.append(run(get_scenario(name, 1e-3), method).trace.step_us)
-        u = np.concatenate(us)
-        per[method] = {"n": int(u.size), "p50": float(np.percentile(u, 50)),
-                       "p99": float(np.percentile(u, 99)), "max": float(u.max())}
-    res["per_step_us"] = per
-    # qp-direct's step is mostly numpy glue around OSQP: time the solver call alone too.
-    from baselines.qp import WeightedQPDirect
     from guard.sim import Plant, simulate
+
+    out = {}
+    for method in ("interval", "qp-direct", "qp", "none"):
+        step, dec = [], []
+        for _ in range(repeat if method != "qp" else 1):
+            for name in ("paper-high", "paper-low"):
+                tr = run(get_scenario(name, 1e-3), method).trace
+                step.append(tr.step_us)
+                dec.append(tr.decide_us)
+        out[method] = {"step": pct(np.concatenate(step)), "decision": pct(np.concatenate(dec))}
     solve_us = []
     for name in ("paper-high", "paper-low"):
         sc = get_scenario(name, 1e-3)
@@ -72,14 +75,48 @@ def main() -> int:
             return r
         c.solver.solve = timed
         simulate(c, Plant(sc.arm, sc.limits, sc.q0, sc.dq0), sc.reference, sc.dt, sc.t_end)
-    u = np.array(solve_us)
-    per["osqp-solve-only"] = {"n": int(u.size), "p50": float(np.percentile(u, 50)),
-                              "p99": float(np.percentile(u, 99)), "max": float(u.max())}
-    g = per["interval"]
-    res["ratio_p50_qp_over_interval"] = round(per["qp"]["p50"] / g["p50"], 1)
-    res["ratio_p99_qp_over_interval"] = round(per["qp"]["p99"] / g["p99"], 1)
-    res["ratio_p99_qpdirect_over_interval"] = round(per["qp-direct"]["p99"] / g["p99"], 2)
-    res["ratio_p99_osqp_solve_over_interval_step"] = round(per["osqp-solve-only"]["p99"] / g["p99"], 2)
+    out["osqp bare solve"] = {"decision": pct(solve_us)}
+    return out
+
+
+def through_fmu() -> dict:
+    from bench.runner import run
+    from bench.scenarios import get_scenario
+    from fmu_src.master import run_fmus
+
+    out = {}
+    for dt in (0.001, 0.002, 0.005, 0.01, 0.02):
+        sc = get_scenario("paper-high", dt)
+        timing = {}
+        tf = run_fmus(sc, timing=timing)
+        kern = run(sc, "interval").trace.decide_us
+        out[f"{dt * 1e3:g} ms"] = {"doStep": pct(tf.step_us), "first_us": round(float(tf.step_us[0]), 1),
+                                   "kernel": pct(kern),
+                                   "p50_overhead_us": round(float(np.percentile(tf.step_us, 50)
+                                                                  - np.nanpercentile(kern, 50)), 1)}
+    for name in ("paper-high", "paper-low"):
+        timing = {}
+        run_fmus(get_scenario(name, 1e-3), timing=timing)
+        out[f"{name} 5 s co-simulation wall [s]"] = round(timing["loop_s"], 3)
+    return out
+
+
+def main() -> int:
+    import tempfile
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeat", type=int, default=3, help="runs per method and scenario")
+    ap.add_argument("--json", default=None, help="write the results here too")
+    a = ap.parse_args()
+    res = {}
+    with tempfile.TemporaryDirectory() as d:
+        res["startup_cold_s"] = round(startup(d), 3)      # empty cache: compile
+        res["startup_cached_s"] = round(startup(d), 3)    # cache written by the run before
+    res["python_api_1ms"] = api = python_api(a.repeat)
+    g = api["interval"]
+    res["ratio_p99_over_interval_decision"] = {
+        m: round(v["decision"]["p99"] / g["decision"]["p99"], 2) for m, v in api.items()}
+    res["fmu_paper_high"] = through_fmu()
     print(json.dumps(res, indent=1))
     if a.json:
         Path(a.json).write_text(json.dumps(res, indent=1))

@@ -119,7 +119,9 @@ def scenario_parameters(scenario) -> dict:
             ref[f"{prof}_{f.name}"] = v
     arm = arm_limits(scenario.arm, scenario.limits)
     arm.update(q1_0=scenario.q0[0], q2_0=scenario.q0[1], dq1_0=scenario.dq0[0], dq2_0=scenario.dq0[1])
-    return {"guard": arm_limits(scenario.model, scenario.limits), "arm": arm, "reference": ref}
+    # the guard is told the step it will be driven at, so it is built for it at initialization
+    guard = {**arm_limits(scenario.model, scenario.limits), "dt": scenario.dt}
+    return {"guard": guard, "arm": arm, "reference": ref}
 
 
 FMUS = ("Reference", "ArmGuard", "TwoLinkArm")
