@@ -166,8 +166,9 @@ def write_ssp(dest: Path, fmu_dir: Path, delay_steps: int = 1) -> Path:
     return path
 
 
-def build_all(dest: Path | None = None) -> list[Path]:
-    """Build the three FMUs and the SSP into ``dest`` (default :func:`fmu_src.fmu_dir`)."""
+def build_all(dest: Path | None = None, warm: bool = True) -> list[Path]:
+    """Build the three FMUs and the SSP into ``dest`` (default :func:`fmu_src.fmu_dir`);
+    ``warm``: then compile the shipped guard once (:func:`warm_cache`)."""
     from . import fmu_dir
     from .wrapper import patched_wrapper
 
@@ -175,4 +176,22 @@ def build_all(dest: Path | None = None) -> list[Path]:
     lib = patched_wrapper()
     out = [build_fmu(n, dest, lib) for n in FMUS]
     out.append(write_ssp(dest, dest))
+    if warm:
+        warm_cache(dest)
     return out
+
+
+def warm_cache(dest: Path) -> float:
+    """Instantiate ``ArmGuard.fmu`` once in a plain fmpy process, so that the numba cache of
+    the guard it ships (``~/.cache/armguard``) is compiled at build time, not at a host's
+    first instantiation (~20 s cold, ~1 s cached; docs/design.md §10). Returns seconds."""
+    import subprocess
+    import time
+    t0 = time.perf_counter()
+    code = ("from fmpy import simulate_fmu; simulate_fmu(%r, stop_time=0.002, step_size=0.001)"
+            % str(Path(dest) / "ArmGuard.fmu"))
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=900)
+    if r.returncode != 0:
+        import warnings
+        warnings.warn(f"warming the FMU's numba cache failed: {r.stderr[-300:]}")
+    return time.perf_counter() - t0
