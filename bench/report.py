@@ -404,6 +404,10 @@ def _figures(out: Path, recs, valid_zone: bool):
 
 def _safety_line(e: dict) -> str:
     """One entry of ``safety.json`` (a sweep or an attack) as a sentence."""
+    return _safety_sentence(e) + (f" (guard at commit {e['commit']})" if e.get("commit") else "")
+
+
+def _safety_sentence(e: dict) -> str:
     if e["kind"] == "sweep":
         per = "; ".join(f"{k}: {v['n']} runs, {v['violations']} violations, "
                         f"min clearance {v['min_clearance_rad']:.2e} rad"

@@ -171,3 +171,24 @@ def test_numba_cache_folder_is_shared_with_child_processes_not_nested():
                          capture_output=True, text=True, check=True).stdout.strip()
     assert out == here
     assert os.path.dirname(here) == os.environ["ARMGUARD_NUMBA_ROOT"]
+
+
+def test_fast_path_equals_the_record_api():
+    """``step_raw`` (the FMU's path) and ``step`` give the same torques, modes and memory."""
+    from guard.guard import fill_reference
+    from guard.layout import R_SIZE
+    a = IntervalGuard(PAPER_ARM, PAPER_LOW, 1e-3)
+    b = IntervalGuard(PAPER_ARM, PAPER_LOW, 1e-3)
+    ref = PaperReference()
+    r = np.zeros(R_SIZE)
+    rng = np.random.default_rng(3)
+    for k in range(40):
+        q, dq, ddq = ref(0.03 * k)
+        q = np.clip(q + rng.normal(0, 0.01, 2), -2.09, 2.09)
+        c = a.step(State(q, dq), Reference(q, dq, ddq))
+        fill_reference(r, *q, *dq, *ddq, 1e-3)
+        t1, t2, mode, boxes, *_ = b.step_raw(float(q[0]), float(q[1]), float(dq[0]), float(dq[1]), r)
+        assert (t1, t2, mode, boxes) == (c.tau[0], c.tau[1], int(c.mode), c.boxes)
+    assert a.memory() == b.memory()
+    t1, t2, mode, *_, note = b.step_raw(math.nan, 0.0, 0.0, 0.0, r)
+    assert mode == 3 and "non-finite" in note and (t1, t2) == (0.0, 0.0)
