@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import enum
+import functools
 import math
 import time
 from dataclasses import dataclass
@@ -79,11 +80,14 @@ class Command:
     decide_us: float = float("nan")
 
 
+@functools.lru_cache(maxsize=64)
 def max_acceleration(arm: ArmParams, limits: Limits, n: int = 73) -> float:
     """Largest joint acceleration [rad/s²] the torque limits allow, over q2 and |q̇| ≤ v_max.
 
     Sampled at ``n`` postures, then ×1.1: M⁻¹ varies slowly with q2 (within a few per cent
-    between neighbouring samples of 5°), so the factor covers what sampling misses."""
+    between neighbouring samples of 5°), so the factor covers what sampling misses. Cached
+    per arm and limits (it does not depend on δt): a host changing its step rebuilds the
+    parameter vector without redoing it."""
     m = arm.model_vector()
     tmax = np.array(limits.tau_max)
     vmax = np.array(limits.v_max)
