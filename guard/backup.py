@@ -234,23 +234,18 @@ def step_inside(P, q1, q2, v1, v2, t1, t2, slack=0.0):
 
 
 @njit(cache=True)
-def holds(P, q1, q2, vr):
-    """Does β's braking from here stay geometric to rest? (docs/design.md §4.2)
+def holds(P, q1, q2):
+    """Can the plan end at rest here? (docs/design.md §4.2)
 
-    From a posture ``q`` with ``|q̇_i| ≤ vr`` β's target braking ``a* = −c q̇/δt`` is
-    realizable at every later state, so β is exactly that braking and the joints travel at
-    most ``d = 8 v δt`` more, with ``v = 1.5 vr`` bounding every later speed: at once the
-    speed decays by 3/4 per step; one step late it follows ``v⁺ = v − c v⁻`` (double root
-    1/2), which from two speeds ≤ vr peaks at 1.25 vr one step on and travels ≤ 5 vr δt in
-    all; the rest of 1.5 covers the model's changes within a held step (gravity, coupling).
-    That holds when every joint's torque slack ``τ_max − |G(q)|`` exceeds 0.1 % of ``τ_max``
-    plus the braking torque ``Σ_j |M_ij| c v/δt`` (×2 for the posture change), the Coriolis
-    torque at ``v`` and the change of ``G`` over ``d`` (``(|g1| + 2|g2|) d``), and the
-    positions have ``d`` to spare beyond the plan margin. The plan may stop its rollout there
-    (tested against a finer integration: ``tests/test_backup.py``, L4').
+    From a state with ``|q̇| ≤ v_rest`` β brakes geometrically (ratio ≥ 3/4 per step) as long
+    as the torque it needs fits: then the joints travel at most ``d = 8 v_rest δt`` more. That
+    holds when every joint's torque slack ``τ_max − |G(q)|`` exceeds 0.1 % of ``τ_max`` plus
+    the braking torque ``Σ_j |M_ij| c v_rest/δt`` (×2 for the posture change), the Coriolis
+    torque at ``v_rest`` and the change of ``G`` over ``d`` (``(|g1| + 2|g2|) d``), and the
+    positions have ``d`` to spare beyond the plan margin.
     """
     dt = P[P_DT]
-    vr = 1.5 * vr
+    vr = P[P_VREST]
     d = 8.0 * vr * dt
     m11, m12, m22 = mass_matrix(P, q2)
     g1, g2 = bias(P, q1, q2, 0.0, 0.0)
@@ -272,32 +267,27 @@ def rollout(P, q1, q2, v1, v2, lag, p1, p2, slack=0.0):
     ``lag = 0``: from ``x`` the guard applies ``β(x_j)`` over step j (Gauss–Seidel, or a
     Jacobi master whose delay the guard compensates). ``lag = 1``: the master applies every
     torque one step late: first the pending torque ``p``, then ``β(x_{j-1})`` over step j.
-    Safe means: every step stays inside (:func:`step_inside`) until the plan reaches a state
-    from which its braking provably stays geometric to rest (:func:`holds` at the state's
-    speed; one step late: at two consecutive states, with the larger speed of the two, so
-    that the pending torque is such a state's braking too), within ``P_HSTEPS`` steps.
+    Safe means: every step stays inside (:func:`step_inside`), and the plan reaches rest
+    (``|q̇| ≤ v_rest``; one step late: at two consecutive points, so that the pending torque
+    is a rest state's) where it provably :func:`holds`, within ``P_HSTEPS`` steps.
     ``slack`` [rad] is added to the margin.
     """
     dt = P[P_DT]
     nsub = int(P[P_NSUB])
     mg = P[P_MGRID] + slack
+    vrest = P[P_VREST]
     hmax = int(P[P_HSTEPS])
-    pq1 = pq2 = pvr = np.nan
+    rest_prev = False
     for j in range(hmax):
-        vr = max(abs(v1), abs(v2))
-        if lag == 0:
-            if holds(P, q1, q2, vr):
-                return True, j
-        elif j > 0:
-            w = max(vr, pvr)
-            if holds(P, q1, q2, w) and holds(P, pq1, pq2, w):
-                return True, j
+        rest = abs(v1) <= vrest and abs(v2) <= vrest
+        if rest and (lag == 0 or rest_prev) and holds(P, q1, q2):
+            return True, j
+        rest_prev = rest
         if lag == 0:
             t1, t2 = backup_torque(P, q1, q2, v1, v2)
         else:
             t1, t2 = p1, p2
             p1, p2 = backup_torque(P, q1, q2, v1, v2)
-        pq1, pq2, pvr = q1, q2, vr
         z = zoh_step(P, q1, q2, v1, v2, t1, t2, dt, nsub)
         if not _inside(P, z, mg):
             return False, j + 1

@@ -7,9 +7,6 @@ L3  tail: if the plan from x is safe, so is the plan from the state its first to
     (at once and one step late), also from a slightly perturbed state;
 L4  grid margin: between the integration grid's points a joint goes at most a_max h²/8
     beyond them;
-L4' where the plan may stop (``holds`` at the state's speed), β's braking is the target
-    braking at every later step, decays geometrically and travels at most d = 8 vr δt,
-    checked on a 10× finer integration, at once and one step late;
 L5  closed loop: every torque the guard applies is certified (no mode 2) and the plant stays
     inside, on randomized scenarios under both master orderings with default parameters.
 """
@@ -247,61 +244,9 @@ def test_plan_ends_at_rest_only_where_holding_is_proven():
         mid = 0.5 * (lo + hi)
         lo, hi = (mid, hi) if bias(P, mid, 0.0, 0.0, 0.0)[0] > 8.0 else (lo, mid)
     x = (hi + 1e-9, 0.0, -0.9e-6, 0.0)
-    assert not holds(P, x[0], x[1], abs(x[2]))
+    assert not holds(P, x[0], x[1])
     assert not rollout(P, *x, 0, 0.0, 0.0)[0]
     assert not rollout(P, *x, 1, 0.0, 0.0)[0]
-    assert holds(P, 1.1, 0.0, 0.0)      # a comfortable posture: 8 N·m hold it with room
+    assert holds(P, 1.1, 0.0)           # a comfortable posture: 8 N·m hold it with room
     assert rollout(P, 1.1, 0.0, 0.0, 0.0, 0, 0.0, 0.0)[0]
 
-
-def _largest_holding_speed(P, q):
-    from guard.backup import holds
-    lo, hi = 0.0, 10.0
-    if not holds(P, q[0], q[1], 0.0):
-        return 0.0
-    for _ in range(60):
-        mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if holds(P, q[0], q[1], mid) else (lo, mid)
-    return lo
-
-
-@pytest.mark.parametrize("arm,lim", ARMS)
-@pytest.mark.parametrize("dt", [1e-3, 1e-2])
-@pytest.mark.parametrize("lag", [0, 1])
-def test_L4b_where_the_plan_may_stop_braking_stays_geometric(arm, lim, dt, lag):
-    from guard.backup import holds
-    P = param_vector(arm, lim, dt)
-    nsub = int(P[C.P_NSUB])
-    c = P[C.P_CBRAKE]
-    rng = np.random.default_rng(11 + lag)
-    checked = 0
-    for q, _ in zip(*random_states(lim, rng, 300)):
-        vr = _largest_holding_speed(P, q)
-        if vr <= 0.0:
-            continue
-        v = rng.uniform(-1, 1, 2) * vr
-        v[rng.integers(2)] = vr * rng.choice([-1.0, 1.0])      # one joint at the bound
-        x = np.array([*q, *v])
-        pending = None
-        if lag:
-            # the state before: the plan ends only where both it and x hold at the larger speed
-            vp = rng.uniform(-1, 1, 2) * vr
-            qp = q - 0.5 * (v + vp) * dt
-            if not holds(P, qp[0], qp[1], vr):
-                continue
-            pending = np.array(backup_torque(P, *qp, *vp))
-        start = x.copy()
-        d = 12.0 * vr * dt
-        for _ in range(400):
-            a = np.array(backup_accel(P, *x))
-            assert np.allclose(a, -c * x[2:] / dt, rtol=1e-9, atol=1e-12 * (1 + vr / dt)), (x, a)
-            t = np.array(backup_torque(P, *x))
-            if lag:
-                t, pending = pending, t
-            x = np.array(zoh_step(P, *x, t[0], t[1], dt, 10 * nsub)[:4])
-            assert np.all(np.abs(x[:2] - start[:2]) <= d), (start, x, d)
-            # at once the speed only decays; one step late it peaks near 1.25 vr (docstring)
-            assert np.all(np.abs(x[2:]) <= vr * (1.5 if lag else 1.0 + 1e-6))
-        assert np.all(np.abs(x[2:]) <= 1e-12 + 1e-9 * vr)
-        checked += 1
-    assert checked >= 20
