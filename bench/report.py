@@ -341,6 +341,12 @@ _CSS = ("body{font-family:system-ui,sans-serif;max-width:1150px;margin:1.5em aut
         "figcaption{font-size:12px;color:#555}code{background:#f6f6f6}")
 
 
+def _inline(md: str) -> str:
+    """Markdown inline text as HTML: escaped, with `code` spans."""
+    import re
+    return re.sub(r"`([^`]+)`", r"<code>\1</code>", html.escape(md))
+
+
 class _Page:
     """The report written once, in Markdown and HTML side by side."""
 
@@ -358,7 +364,7 @@ class _Page:
     def para(self, md: str, h: str | None = None) -> None:
         """A paragraph; ``h`` is its HTML when it differs from the escaped Markdown."""
         self.md += [md, ""]
-        self.h.append(f"<p>{h if h is not None else html.escape(md)}</p>")
+        self.h.append(f"<p>{h if h is not None else _inline(md)}</p>")
 
     def table(self, rows, extra=()) -> None:
         self.md += [_table_md(rows, extra), ""]
@@ -366,7 +372,7 @@ class _Page:
 
     def bullets(self, lines) -> None:
         self.md += [f"- {line}" for line in lines] + [""]
-        self.h += ["<ul>", *[f"<li>{html.escape(line)}</li>" for line in lines], "</ul>"]
+        self.h += ["<ul>", *[f"<li>{_inline(line)}</li>" for line in lines], "</ul>"]
 
     def figure(self, title: str, path: Path, caption: str) -> None:
         self.md += [f"### {title}", "", f"![{title}](figures/{path.name})", "", caption, ""]
