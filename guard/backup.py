@@ -143,8 +143,9 @@ def backup_accel(P, q1, q2, v1, v2):
     """Joint accelerations [rad/s²] of the braking policy ``β`` at state ``(q, v)``.
 
     The braking box ``B_i`` is ``[−c v_i/δt, 0]`` (sign-mirrored; ``{0}`` for a joint at
-    rest). The result maximizes ``Σ a_i / a*_i`` (each joint's fraction of its target
-    deceleration ``a*_i = −c v_i/δt``) over the realizable accelerations within ``B``; when
+    rest). The result maximizes ``Σ u_i a_i / a*_i`` (each joint's fraction of its target
+    deceleration ``a*_i = −c v_i/δt``, weighted by its urgency ``u_i``, :func:`_urgency`)
+    over the realizable accelerations within ``B``; when
     there are none (the coupling or the Coriolis torque forbid braking both), it is the
     realizable one nearest ``B``, weighted ×1000 against pushing a joint toward a limit
     (:func:`pick_accel`, :func:`limit_weights`).
