@@ -522,8 +522,10 @@ def guard_kernel(P, q1, q2, dq1, dq2, tn1, tn2, qn1, qn2, pu1, pu2, timing):
     wt1, wt2 = target_velocity(P, s, tn1, tn2, qn1, qn2)
     boxes = 0
     if P[P_ROLLOUT] != 0.0:
-        # The goal (the realizable acceleration nearest the target) is the best any search
-        # could return: when it is accepted, no search is needed.
+        # The goal (the realizable acceleration nearest the target, in pick_accel's weighted
+        # sense) is what the searches below work toward: when it is accepted it is taken
+        # without them (the branch-and-bound, whose objective is the plain distance in w,
+        # could have returned a point slightly nearer; measured: no loss of tracking).
         g1, g2, _, _ = goal_torque(P, s, wt1, wt2)
         boxes += 1
         if _accept_at(P, s, g1, g2, xj, bj, timing):
