@@ -115,7 +115,7 @@ class ArmguardSlave(Fmi2Slave):
             raise ValueError(f"FMU state bytes are not a serialized armguard state ({e})") from None
 
     def _check_state(self, state) -> dict:
-        """The variable values of ``state``, checked; ``ValueError`` names what is wrong."""
+        """``{name: (variable, value)}`` of ``state``, checked; ``ValueError`` names what is wrong."""
         if not isinstance(state, dict):
             raise ValueError(f"expected a mapping of variable values, got {type(state).__name__}")
         by_name = {v.name: v for v in self.vars.values()}
@@ -138,7 +138,7 @@ class ArmguardSlave(Fmi2Slave):
                     raise ValueError(f"parameter {name} = {value!r} differs from the initialized "
                                      f"instance's {cur!r}: a state cannot change parameters")
             if var.setter is not None:
-                out[name] = value
+                out[name] = (var, value)
         return out
 
     def _set_fmu_state(self, state):
@@ -148,15 +148,11 @@ class ArmguardSlave(Fmi2Slave):
         except ValueError as e:
             self.error(f"{type(self).__name__}: bad FMU state, not restored: {e}")
             raise
-        for name, value in values.items():
-            self.vars_by_name[name].setter(value)
+        for var, value in values.values():
+            var.setter(value)
 
     def _restore_extras(self, state: dict) -> None:
         """Check and apply the adapter's extras (all checked before anything is applied)."""
-
-    @property
-    def vars_by_name(self):
-        return {v.name: v for v in self.vars.values()}
 
     def to_xml(self, model_options=dict()):
         root = super().to_xml(model_options)
@@ -265,11 +261,11 @@ def guard_params(slave):
     """:class:`guard.params.GuardParams` from the parameters (validated there; the error
     names the field, which is the FMU variable's name)."""
     from guard.params import GuardParams
+    defaults = GuardParams()
     kw = {}
     for kind, name, *_ in guard_variables():
         v = getattr(slave, name)
-        if kind == "real" and isinstance(v, (int, float)) and v == DERIVED and \
-                getattr(GuardParams(), name) is None:
+        if getattr(defaults, name) is None and isinstance(v, (int, float)) and v == DERIVED:
             v = None
         kw[name] = v
     return GuardParams(**kw)

@@ -285,9 +285,8 @@ class IntervalGuard:
                             and all(map(math.isfinite, r))):
             bad = "non-finite reference or nominal torque"
         if bad:
-            tau = self._safe_output((q1, q2), (v1, v2), bad).tau
-            return (float(tau[0]), float(tau[1]), int(Mode.BAD_INPUT), 0, float(tau[0]),
-                    float(tau[1]), float("nan"), bad)
+            t1, t2 = self._safe_output((q1, q2), (v1, v2))
+            return t1, t2, int(Mode.BAD_INPUT), 0, t1, t2, float("nan"), bad
         if self.timing == 1:
             self._identify(q1, q2, v1, v2)
         shift = 0.0
@@ -379,13 +378,13 @@ class IntervalGuard:
         elif e_j <= self._ID_MATCH * gap and e_gs >= 0.5 * gap:
             self.timing = 2
 
-    def _safe_output(self, q, dq, why: str) -> Command:
-        """Mode 3: brake toward rest if the state is finite, else zero torque."""
-        tau = safe_torque(self.P, q, dq)
-        self._remember(*q, *dq, float(tau[0]), float(tau[1]))
+    def _safe_output(self, q, dq) -> tuple[float, float]:
+        """Mode 3: brake toward rest if the state is finite, else zero torque [N·m]."""
+        t1, t2 = (float(x) for x in safe_torque(self.P, q, dq))
+        self._remember(*q, *dq, t1, t2)
         if self._pending:
-            self._pending = self._pending[1:] + [(float(tau[0]), float(tau[1]))]
-        return Command(tau, Mode.BAD_INPUT, 0, tau.copy(), why)
+            self._pending = self._pending[1:] + [(t1, t2)]
+        return t1, t2
 
 
 _MODES = tuple(Mode)

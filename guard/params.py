@@ -118,11 +118,6 @@ class Limits:
             if self.tau_max[i] <= 0:
                 raise ValueError(f"Limits.tau_max[{i}] must be > 0")
 
-    def vector(self) -> np.ndarray:
-        """``[qmin1, qmax1, qmin2, qmax2, vmax1, vmax2, taumax1, taumax2]``."""
-        return np.array([self.q_min[0], self.q_max[0], self.q_min[1], self.q_max[1],
-                         *self.v_max, *self.tau_max], dtype=np.float64)
-
 
 @dataclass(frozen=True)
 class GuardParams:

@@ -455,10 +455,11 @@ def goal_torque(P, s, wt1, wt2):
 
 
 @njit(cache=True)
-def toward_goal(P, s, wt1, wt2, xj, bj, timing, try_goal=True):
+def toward_goal(P, s, wt1, wt2, goal, xj, bj, timing):
     """Line search between the backup torque (certified through the previous step's plan)
     and the goal torque: the most of the goal the plan allows, then each joint pushed on
-    alone when one is blocked. ``try_goal`` False: the goal itself is known to fail.
+    alone when one is blocked. ``goal`` is :func:`goal_torque`'s result, already tried and
+    refused by the caller, so the search starts halfway.
 
     Returns ``(have, t1, t2, w1, w2, objective, boxes)``; ``have`` is False only when the
     backup torque itself is not certified.
@@ -467,16 +468,14 @@ def toward_goal(P, s, wt1, wt2, xj, bj, timing, try_goal=True):
     boxes = 1
     if not _accept_at(P, s, ub1, ub2, xj, bj, timing, False):
         return False, 0.0, 0.0, 0.0, 0.0, np.inf, boxes
-    g1, g2, ga1, ga2 = goal_torque(P, s, wt1, wt2)
+    g1, g2, ga1, ga2 = goal
     slo = 0.0
     shi = 1.0
-    for it in range(0 if try_goal else 1, int(P[P_LSITER])):
-        x = 1.0 if it == 0 else 0.5 * (slo + shi)
+    for _ in range(1, int(P[P_LSITER])):
+        x = 0.5 * (slo + shi)
         boxes += 1
         if _accept_at(P, s, ub1 + x * (g1 - ub1), ub2 + x * (g2 - ub2), xj, bj, timing):
             slo = x
-            if it == 0:
-                break
         else:
             shi = x
     t1 = ub1 + slo * (g1 - ub1)
@@ -521,12 +520,14 @@ def guard_kernel(P, q1, q2, dq1, dq2, tn1, tn2, qn1, qn2, pu1, pu2, timing):
         return tc1, tc2, MODE_NOMINAL, 0, w1, w2
     wt1, wt2 = target_velocity(P, s, tn1, tn2, qn1, qn2)
     boxes = 0
+    goal = (0.0, 0.0, 0.0, 0.0)
     if P[P_ROLLOUT] != 0.0:
         # The goal (the realizable acceleration nearest the target, in pick_accel's weighted
         # sense) is what the searches below work toward: when it is accepted it is taken
         # without them (the branch-and-bound, whose objective is the plain distance in w,
         # could have returned a point slightly nearer; measured: no loss of tracking).
-        g1, g2, _, _ = goal_torque(P, s, wt1, wt2)
+        goal = goal_torque(P, s, wt1, wt2)
+        g1, g2 = goal[0], goal[1]
         boxes += 1
         if _accept_at(P, s, g1, g2, xj, bj, timing):
             w1, w2 = _velocity_of(P, s, g1, g2)
@@ -544,7 +545,7 @@ def guard_kernel(P, q1, q2, dq1, dq2, tn1, tn2, qn1, qn2, pu1, pu2, timing):
             if ok:
                 return t1, t2, MODE_RESCHEDULED, boxes, ray[0], ray[1]
     else:
-        ok, t1, t2, c1, c2, obj, nb = toward_goal(P, s, wt1, wt2, xj, bj, timing, False)
+        ok, t1, t2, c1, c2, obj, nb = toward_goal(P, s, wt1, wt2, goal, xj, bj, timing)
         boxes += nb
         if ok and obj < bobj:
             have = True

@@ -139,6 +139,7 @@ def simulate(controller, plant: Plant, reference, dt: float, t_end: float,
     US = np.empty(n)
     DEC = np.empty(n)
     NOM = np.full((n + 1, 2), np.nan)
+    has_nominal = hasattr(controller, "nominal")
     VIO[0] = plant.violation(plant.q[0], plant.q[0], plant.q[1], plant.q[1])
     ref_now = reference(0.0)
     for k in range(n + 1):
@@ -159,7 +160,7 @@ def simulate(controller, plant: Plant, reference, dt: float, t_end: float,
         cmd = controller.step(st, rf)
         US[k] = (time.perf_counter_ns() - t0) * 1e-3
         DEC[k] = cmd.decide_us
-        if hasattr(controller, "nominal"):
+        if has_nominal:
             NOM[k] = controller.nominal(q_meas, dq_meas, rf)
         TAU[k] = cmd.tau
         RAW[k] = cmd.tau if cmd.tau_raw is None else cmd.tau_raw
@@ -174,4 +175,4 @@ def simulate(controller, plant: Plant, reference, dt: float, t_end: float,
         if progress is not None:
             progress(k)
     return Trace(rows_t, Q, DQ, QR, DQR, TAU, RAW, MODE, BOX, XY, VIO, US, plant.limits,
-                 NOM if hasattr(controller, "nominal") else None, DEC)
+                 NOM if has_nominal else None, DEC)
