@@ -18,7 +18,8 @@ from guard.layout import P_A, P_B, P_D, P_G1, P_G2
 from guard.params import ArmParams, Limits
 from guard.reference import make_reference
 
-__all__ = ["DIMS", "DTS", "entry_from_unit", "random_entries", "write_entries", "toml_value"]
+__all__ = ["DIMS", "DTS", "PLANT_DIMS", "entry_from_unit", "random_entries", "uncertain",
+           "write_entries", "toml_value"]
 
 #: The axes of the unit cube, in order.
 DIMS = ("m1", "m2", "l1", "l2", "lc1_frac", "lc2_frac", "I1_coef", "I2_coef", "gravity",
@@ -186,16 +187,57 @@ def stoppable(arm, limits, dt, q, dq, lags=(0, 1)) -> bool:
     return all(bool(rollout(P, q1, q2, v1, v2, lag, 0.0, 0.0)[0]) for lag in lags)
 
 
-def random_entries(n: int, seed: int = 0, **kw) -> dict[str, dict]:
-    """``n`` seeded scenario tables, the control periods cycling through :data:`DTS`."""
+#: The plant parameters an uncertain scenario draws within the declared box.
+PLANT_DIMS = ("m1", "m2", "lc1", "lc2", "I1", "I2")
+
+
+def uncertain(entry: dict, y, uncertainty: float = 0.0, noise: dict | None = None) -> dict:
+    """``entry`` with a true plant off its model and the guard told the bounds.
+
+    ``y ∈ [0, 1]^6`` places each of :data:`PLANT_DIMS` in ``[p (1 − u), p (1 + u)]`` (0 and
+    1 are the box's corners); ``noise`` is a ``noise`` table (``kind``, ``q`` [rad], ``dq``
+    [rad/s]) the master adds to the measurement, and the guard is told its bounds.
+    """
+    e = dict(entry)
+    guard = {}
+    if uncertainty > 0:
+        arm = e["arm"]
+        e["plant"] = {k: _r(arm[k] * (1 + uncertainty * (2 * float(y[j]) - 1)), 9)
+                      for j, k in enumerate(PLANT_DIMS)}
+        guard["param_uncertainty"] = float(uncertainty)
+    if noise and (noise.get("q", 0) > 0 or noise.get("dq", 0) > 0):
+        e["noise"] = dict(noise)
+        guard.update(noise_q=float(noise.get("q", 0.0)), noise_dq=float(noise.get("dq", 0.0)))
+    if guard:
+        e["guard"] = guard
+        e["description"] += f", plant within ±{uncertainty:g}, noise {noise or 'none'}"
+    return e
+
+
+def random_entries(n: int, seed: int = 0, uncertainty: float = 0.0, noise: dict | None = None,
+                   **kw) -> dict[str, dict]:
+    """``n`` seeded scenario tables, the control periods cycling through :data:`DTS`.
+
+    With ``uncertainty`` or ``noise`` each gets a true plant drawn in the box (half of them
+    at a corner, where the deviations are largest) and the guard is told the bounds
+    (:func:`uncertain`); the drawing uses its own seeded stream, so the scenarios are
+    otherwise those of the same seed without.
+    """
     if not isinstance(n, int) or n < 1:
         raise ValueError(f"the number of scenarios must be an integer >= 1, got {n!r}")
     rng = np.random.default_rng(seed)
+    prng = np.random.default_rng([seed, 9])
     out = {}
     for i in range(n):
         x = rng.random(len(DIMS))
         x[DIMS.index("dt")] = (i % len(DTS) + 0.5) / len(DTS)
-        out[f"random-{seed}-{i}"] = entry_from_unit(x, **kw)
+        e = entry_from_unit(x, **kw)
+        if uncertainty > 0 or noise:
+            y = prng.random(len(PLANT_DIMS))
+            if i % 2:
+                y = np.round(y)
+            e = uncertain(e, y, uncertainty, noise)
+        out[f"random-{seed}-{i}"] = e
     return out
 
 

@@ -9,7 +9,7 @@ from guard.sim import Plant, Trace, simulate
 from .methods import make_method
 from .scenarios import Scenario
 
-__all__ = ["RunResult", "run"]
+__all__ = ["RunResult", "run", "method_options"]
 
 
 @dataclass(frozen=True)
@@ -26,6 +26,13 @@ class RunResult:
                 "via": self.via, **self.metrics.as_dict()}
 
 
+def method_options(scenario: Scenario, method: str, options: dict | None) -> dict:
+    """What ``method`` is built with: the scenario's ``guard`` table (what the interval
+    guard is told about the uncertainty) under the caller's ``options``."""
+    base = scenario.guard_options if method == "interval" else {}
+    return {**base, **(options or {})}
+
+
 def run(scenario: Scenario, method: str, via: str = "python", options: dict | None = None,
         warmup: bool = True, fmu_dir=None) -> RunResult:
     """Simulate ``method`` on ``scenario`` (``via='python'`` or ``'fmu'``, from ``fmu_dir``,
@@ -38,11 +45,12 @@ def run(scenario: Scenario, method: str, via: str = "python", options: dict | No
         return RunResult(scenario, method, via, trace, trace.metrics())
     if via != "python":
         raise ValueError(f"via must be 'python' or 'fmu', got {via!r}")
-    ctrl = make_method(method, scenario.model, scenario.limits, scenario.dt, **(options or {}))
+    ctrl = make_method(method, scenario.model, scenario.limits, scenario.dt,
+                       **method_options(scenario, method, options))
     if warmup and hasattr(ctrl, "warmup"):
         ctrl.warmup()
     plant = Plant(scenario.arm, scenario.limits, scenario.q0, scenario.dq0)
     trace = simulate(ctrl, plant, scenario.reference, scenario.dt, scenario.t_end,
                      noise_std=scenario.noise_std, seed=scenario.seed,
-                     delay_steps=1 if scenario.master == "jacobi" else 0)
+                     delay_steps=1 if scenario.master == "jacobi" else 0, noise=scenario.noise)
     return RunResult(scenario, method, via, trace, trace.metrics())

@@ -3,19 +3,21 @@ from __future__ import annotations
 
 import math
 import tomllib
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 
 
-from guard.params import LIMIT_PRESETS, PAPER_ARM, PAPER_HIGH, ArmParams, Limits
+from guard.params import LIMIT_PRESETS, PAPER_ARM, PAPER_HIGH, ArmParams, GuardParams, Limits
 from guard.reference import make_reference
+from guard.sim import Noise
 
 __all__ = ["Scenario", "ScenarioError", "load_scenarios", "get_scenario", "write_random_scenarios",
            "scenario_from_entry", "DEFAULT_FILE", "MASTERS"]
 
 DEFAULT_FILE = Path(__file__).with_name("scenarios.toml")
 _TOP = {"description", "reference", "limits", "arm", "model_mass_factor", "plant_mass_factor",
-        "dt", "t_end", "noise_std", "seed", "q0", "dq0", "master"}
+        "dt", "t_end", "noise_std", "seed", "q0", "dq0", "master", "plant", "noise", "guard"}
+_NOISE = {"kind", "q", "dq"}
 #: How the master orders the FMUs: the torque reaches the plant at once, or one step late.
 MASTERS = ("gauss-seidel", "jacobi")
 _ARM = {"m1", "m2", "l1", "l2", "lc1", "lc2", "I1", "I2", "g"}
@@ -59,6 +61,10 @@ class Scenario:
     q0, dq0 : tuple        initial state [rad], [rad/s]
     master : str           "gauss-seidel" (torque applied at once) or "jacobi" (one step
                            late); the guard runs with its defaults, which cover both
+    noise : Noise or None  bounded or worst-case measurement error (replaces noise_std)
+    guard_options : dict   GuardParams fields the interval guard is built with (what it is
+                           told: ``param_uncertainty``, ``noise_q``, ...); other methods
+                           ignore them
     """
 
     name: str
@@ -74,6 +80,8 @@ class Scenario:
     q0: tuple = ()
     dq0: tuple = ()
     master: str = "gauss-seidel"
+    noise: Noise | None = None
+    guard_options: dict = field(default_factory=dict)
 
     @property
     def reference(self):
@@ -146,6 +154,9 @@ def _build(name, entry, defaults) -> list[Scenario]:
     limits = _limits(lim_d, f"{where}.limits")
     arm, model = (_scaled(nominal, entry, f"{where}.{k}") for k in ("plant_mass_factor",
                                                                     "model_mass_factor"))
+    arm = _plant(arm, entry.get("plant", {}), f"{where}.plant")
+    noise_obj = _noise(entry.get("noise"), f"{where}.noise")
+    gopts = _guard_options(entry.get("guard", {}), f"{where}.guard")
     ref = entry.get("reference")
     if not isinstance(ref, dict) or "profile" not in ref:
         raise ScenarioError(f"{where}.reference: expected a table with a 'profile'")
@@ -178,7 +189,47 @@ def _build(name, entry, defaults) -> list[Scenario]:
     if not isinstance(desc, str):
         raise ScenarioError(f"{where}.description: expected a string")
     return [Scenario(name, desc, arm, model, limits, dict(ref), dt, t_end, noise, seed, q0, dq0,
-                     master) for dt in dts]
+                     master, noise_obj, gopts) for dt in dts]
+
+
+def _plant(arm: ArmParams, d, where) -> ArmParams:
+    """The true plant: the arm with a ``plant`` table's values (any of m1 … I2) replaced."""
+    if not isinstance(d, dict):
+        raise ScenarioError(f"{where}: expected a table")
+    bad = set(d) - (_ARM - {"g"})
+    if bad:
+        raise ScenarioError(f"{where}: unknown field(s) {sorted(bad)}; known: {sorted(_ARM - {'g'})}")
+    try:
+        return replace(arm, **{k: _num(v, f"{where}.{k}") for k, v in d.items()})
+    except ValueError as e:
+        raise ScenarioError(f"{where}: {e}") from None
+
+
+def _noise(d, where):
+    if d is None:
+        return None
+    if not isinstance(d, dict) or set(d) - _NOISE:
+        raise ScenarioError(f"{where}: expected a table with fields {sorted(_NOISE)}, got {d!r}")
+    try:
+        return Noise(d.get("kind", "uniform"), _num(d.get("q", 0.0), f"{where}.q"),
+                     _num(d.get("dq", 0.0), f"{where}.dq"))
+    except ValueError as e:
+        raise ScenarioError(f"{where}: {e}") from None
+
+
+def _guard_options(d, where) -> dict:
+    """A ``guard`` table: GuardParams fields, checked by building them."""
+    if not isinstance(d, dict):
+        raise ScenarioError(f"{where}: expected a table")
+    known = {f.name for f in fields(GuardParams)}
+    bad = set(d) - known
+    if bad:
+        raise ScenarioError(f"{where}: unknown field(s) {sorted(bad)}; known: {sorted(known)}")
+    try:
+        GuardParams(**d)
+    except (ValueError, TypeError) as e:
+        raise ScenarioError(f"{where}: {e}") from None
+    return dict(d)
 
 
 def scenario_from_entry(name: str, entry: dict, defaults: dict | None = None) -> Scenario:
@@ -212,13 +263,17 @@ def get_scenario(name: str, dt: float | None = None, path=None) -> Scenario:
     return sc if dt is None else sc.at(dt)
 
 
-def write_random_scenarios(path, n: int, seed: int = 0, masters=("gauss-seidel",)) -> Path:
+def write_random_scenarios(path, n: int, seed: int = 0, masters=("gauss-seidel",),
+                           uncertainty: float = 0.0, noise: dict | None = None) -> Path:
     """Write ``n`` seeded randomized scenarios (as data, :mod:`bench.randomized`) to the TOML
-    file ``path``; ``masters`` are the master orderings drawn from. The file loads with
-    :func:`load_scenarios` like the library itself."""
+    file ``path``; ``masters`` are the master orderings drawn from; ``uncertainty`` and
+    ``noise`` draw true plants and measurement errors the guard is told the bounds of
+    (:func:`bench.randomized.uncertain`). The file loads with :func:`load_scenarios` like
+    the library itself."""
     from .randomized import random_entries, write_entries
     if not isinstance(n, int) or isinstance(n, bool) or n < 1:
         raise ScenarioError(f"--random: the number of scenarios must be an integer >= 1, got {n!r}")
     header = (f"randomized scenarios written by armguard (bench --random {n} --seed {seed}, "
-              f"masters {', '.join(masters)})")
-    return write_entries(path, random_entries(n, seed, masters=tuple(masters)), header)
+              f"masters {', '.join(masters)}, uncertainty {uncertainty:g}, noise {noise})")
+    return write_entries(path, random_entries(n, seed, masters=tuple(masters),
+                                              uncertainty=uncertainty, noise=noise), header)

@@ -78,6 +78,11 @@ def main() -> int:
     s.add_argument("--master", choices=["gauss-seidel", "jacobi", "both"], default="gauss-seidel")
     s.add_argument("--jobs", type=int, default=None, help="worker processes")
     s.add_argument("--dir", default=None, help="bench output folder (default /tmp/armguard_sweep_<seed>)")
+    s.add_argument("--uncertainty", type=float, default=0.0,
+                   help="true plants drawn within ±this of the model (m, lc, I), guard told so")
+    s.add_argument("--noise-q", type=float, default=0.0, help="measurement error bound [rad]")
+    s.add_argument("--noise-dq", type=float, default=0.0, help="measurement error bound [rad/s]")
+    s.add_argument("--noise-kind", choices=["uniform", "worst"], default="uniform")
     a = sub.add_parser("attack", help="run the long attack and summarize it")
     a.add_argument("--random", type=int, default=96)
     a.add_argument("--rounds", type=int, default=6)
@@ -98,10 +103,18 @@ def main() -> int:
         from bench.scenarios import write_random_scenarios
         d = Path(args.dir or f"/tmp/armguard_sweep_{args.seed}")
         masters = ("gauss-seidel", "jacobi") if args.master == "both" else (args.master,)
-        f = write_random_scenarios(d / "random_scenarios.toml", args.n, args.seed, masters)
+        noise = None
+        if args.noise_q > 0 or args.noise_dq > 0:
+            noise = {"kind": args.noise_kind, "q": args.noise_q, "dq": args.noise_dq}
+        f = write_random_scenarios(d / "random_scenarios.toml", args.n, args.seed, masters,
+                                   args.uncertainty, noise)
         t0 = time.perf_counter()
         run_bench(guards=["interval"], jobs=args.jobs, out=d, scenarios_file=str(f))
         label = f"bench --random {args.n} --seed {args.seed} --master {args.master}"
+        if args.uncertainty > 0:
+            label += f" --uncertainty {args.uncertainty:g}"
+        if noise:
+            label += f" --noise {args.noise_kind} {args.noise_q:g} rad {args.noise_dq:g} rad/s"
         _store(out, summarize(d, label, time.perf_counter() - t0))
     else:
         import os

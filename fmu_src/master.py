@@ -139,12 +139,15 @@ def _open(fmu_dir) -> tuple:
                  for n, inst in zip(FMUS, ("reference", "guard", "arm")))
 
 
-def _loop(ref, grd, arm, dt: float, n: int, order: str, limits) -> Trace:
+def _loop(ref, grd, arm, dt: float, n: int, order: str, limits, noise=None, seed: int = 0) -> Trace:
     """``n`` communication steps of ``dt`` through initialized FMUs, recorded as a Trace.
 
     Gauss–Seidel: reference and arm outputs at t → guard → its torque to the arm at once.
-    Jacobi: the arm gets the torque the guard produced at the previous point.
+    Jacobi: the arm gets the torque the guard produced at the previous point. ``noise``
+    (:class:`guard.sim.Noise`) is added to the state the master hands the guard.
     """
+    rng = np.random.default_rng(seed)
+    noisy = noise is not None and noise.active
     t = np.arange(n + 1) * dt
     S = np.empty((n + 1, 7))      # q1 q2 dq1 dq2 x y violation, from the arm
     Rr = np.empty((n + 1, 6))     # the reference outputs
@@ -166,7 +169,11 @@ def _loop(ref, grd, arm, dt: float, n: int, order: str, limits) -> Trace:
         S[k] = s = A.getReal(vr_arm)
         if k == n:
             break
-        G.setReal(vr_gin, list(s[:4]) + list(r))
+        meas = list(s[:4])
+        if noisy:
+            qm, dqm = noise.sample(rng, np.array(s[0:2]), np.array(s[2:4]), limits)
+            meas = [*qm, *dqm]
+        G.setReal(vr_gin, meas + list(r))
         t0 = time.perf_counter_ns()
         G.doStep(currentCommunicationPoint=t[k], communicationStepSize=dt)
         US[k] = (time.perf_counter_ns() - t0) * 1e-3
@@ -184,7 +191,7 @@ def _loop(ref, grd, arm, dt: float, n: int, order: str, limits) -> Trace:
 
 
 def _simulate(parameters: dict, dt: float, t_end: float, order: str, limits, fmu_dir,
-              timing: dict | None) -> Trace:
+              timing: dict | None, noise=None, seed: int = 0) -> Trace:
     """Set ``parameters`` (``{"reference": {...}, "guard": {...}, "arm": {...}}``, each
     possibly empty), initialize, run the loop, free the FMUs."""
     if order not in ("gauss-seidel", "jacobi"):
@@ -197,7 +204,7 @@ def _simulate(parameters: dict, dt: float, t_end: float, order: str, limits, fmu
         for f in fmus:
             f.initialize(0.0, t_end)
         t_loop = time.perf_counter()
-        trace = _loop(*fmus, dt, int(round(t_end / dt)), order, limits)
+        trace = _loop(*fmus, dt, int(round(t_end / dt)), order, limits, noise, seed)
         if timing is not None:
             timing["instantiate_s"] = t_loop - t_inst
             timing["loop_s"] = time.perf_counter() - t_loop
@@ -216,12 +223,14 @@ def run_fmus(scenario, options: dict | None = None, fmu_dir: Path | None = None,
     values of the previous communication point: the torque arrives one step late); the
     default is the scenario's ``master``."""
     if scenario.noise_std:
-        raise ValueError("measurement noise is a Python-runner feature; FMU runs are noise-free")
+        raise ValueError("Gaussian noise_std is a Python-runner feature; give FMU runs a "
+                         "bounded 'noise' table")
     pars = scenario_parameters(scenario)
+    pars["guard"].update(getattr(scenario, "guard_options", {}))
     pars["guard"].update(options or {})
     return _simulate(pars, scenario.dt, scenario.t_end,
                      order or getattr(scenario, "master", "gauss-seidel"), scenario.limits,
-                     fmu_dir, timing)
+                     fmu_dir, timing, getattr(scenario, "noise", None), scenario.seed)
 
 
 def run_defaults(t_end: float, dt: float = 1e-3, order: str = "gauss-seidel", fmu_dir=None,

@@ -21,11 +21,14 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .dynamics import bias, mass_matrix, zoh_step
-from .layout import (P_B, P_CBRAKE, P_DT, P_G1, P_G2, P_HSTEPS, P_MGRID, P_NSUB, P_QMAX, P_QMAX1,
-                     P_QMAX2, P_QMIN, P_QMIN1, P_QMIN2, P_TMAX1, P_TMAX2, P_VMAX1, P_VMAX2, P_VREST)
+from .dynamics import bias, mass_matrix
+from .layout import (P_B, P_BUF, P_CBRAKE, P_DG1, P_DG2, P_DT, P_G1, P_G2, P_HSTEPS, P_KP, P_KV,
+                     P_MGRID, P_MHARD, P_MSTOP, P_NDQ, P_NQ, P_QMAX, P_QMAX1, P_QMAX2, P_QMIN, P_QMIN1, P_QMIN2, P_ROBUST, P_TMAX1,
+                     P_TMAX2, P_VMAX1, P_VMAX2, P_VREST)
+from .robust import DEVIATION_PAD, buffer_push, model_deviation, noise_deviation, worst_step
 
-__all__ = ["pick_accel", "limit_weights", "backup_accel", "backup_torque", "holds", "rollout",
+__all__ = ["pick_accel", "limit_weights", "backup_accel", "backup_torque", "holds", "settled",
+           "rest_deviation", "rollout", "recovery_torque",
            "step_inside", "emergency_torque", "plan_excursion", "fallback_torque"]
 
 
@@ -150,7 +153,7 @@ def backup_accel(P, q1, q2, v1, v2):
     realizable one nearest ``B``, weighted ×1000 against pushing a joint toward a limit
     (:func:`pick_accel`, :func:`limit_weights`).
     """
-    tgt = _braking_target(P, v1, v2)
+    tgt = _braking_target(P, q1, q2, v1, v2)
     blo = np.minimum(tgt, 0.0)
     bhi = np.maximum(tgt, 0.0)
     m11, m12, m22 = mass_matrix(P, q2)
@@ -181,11 +184,17 @@ def _urgency(P, q1, q2, v1, v2, s1, s2):
 
 
 @njit(cache=True, inline="always")
-def _braking_target(P, v1, v2):
-    """Each joint's target deceleration ``a*_i = −c v_i/δt`` [rad/s²]."""
+def _braking_target(P, q1, q2, v1, v2):
+    """Each joint's target deceleration ``a*_i = −c v_i/δt`` [rad/s²]; with declared
+    uncertainty ``−c (v_i − v*_i)/δt``, ``v*_i`` the buffer's push back from a limit
+    (:func:`guard.robust.buffer_push`, docs/design.md §11)."""
     tgt = np.empty(2)
-    tgt[0] = -P[P_CBRAKE] * v1 / P[P_DT]
-    tgt[1] = -P[P_CBRAKE] * v2 / P[P_DT]
+    if P[P_ROBUST] == 0.0:
+        tgt[0] = -P[P_CBRAKE] * v1 / P[P_DT]
+        tgt[1] = -P[P_CBRAKE] * v2 / P[P_DT]
+    else:
+        tgt[0] = -P[P_CBRAKE] * (v1 - buffer_push(P, q1, 0)) / P[P_DT]
+        tgt[1] = -P[P_CBRAKE] * (v2 - buffer_push(P, q2, 1)) / P[P_DT]
     return tgt
 
 
@@ -220,22 +229,24 @@ def _inside(P, z, mg):
     """Positions of an integrated step (its sub-step grid) inside the limits less the grid
     margin ``mg``, and the end speeds within ``v_max``."""
     n1, n2, w1, w2, lo1, hi1, lo2, hi2 = z
+    # the true state may lie a measurement error beyond the one integrated (§11)
+    mg += P[P_NQ]
     return (lo1 >= P[P_QMIN1] + mg and hi1 <= P[P_QMAX1] - mg
             and lo2 >= P[P_QMIN2] + mg and hi2 <= P[P_QMAX2] - mg
-            and abs(w1) <= P[P_VMAX1] and abs(w2) <= P[P_VMAX2])
+            and abs(w1) <= P[P_VMAX1] - P[P_NDQ] and abs(w2) <= P[P_VMAX2] - P[P_NDQ])
 
 
 @njit(cache=True)
 def step_inside(P, q1, q2, v1, v2, t1, t2, slack=0.0):
     """Integrate one held-torque step; returns ``(inside, n1, n2, w1, w2)``; ``slack`` [rad]
     is added to the margin."""
-    z = zoh_step(P, q1, q2, v1, v2, t1, t2, P[P_DT], int(P[P_NSUB]))
+    z = worst_step(P, q1, q2, v1, v2, t1, t2, False)
     n1, n2, w1, w2 = z[:4]
     return _inside(P, z, P[P_MGRID] + slack), n1, n2, w1, w2
 
 
 @njit(cache=True)
-def holds(P, q1, q2):
+def holds(P, q1, q2, drift1=False, drift2=False):
     """Can the plan end at rest here? (docs/design.md §4.2)
 
     From a state with ``|q̇| ≤ v_rest`` β brakes geometrically (ratio ≥ 3/4 per step) as long
@@ -244,6 +255,12 @@ def holds(P, q1, q2):
     the braking torque ``Σ_j |M_ij| c v_rest/δt`` (×2 for the posture change), the Coriolis
     torque at ``v_rest`` and the change of ``G`` over ``d`` (``(|g1| + 2|g2|) d``), and the
     positions have ``d`` to spare beyond the plan margin.
+
+    With declared uncertainty (§11) the slack also covers the box's gravity error and twice
+    the torque that cancels the worst disturbance at rest; a joint that ends *drifting*
+    (``drift_i``: slower than twice the worst-case drift speed, outside its buffers, see
+    :func:`settled`) may go anywhere up to its buffer, so its gravity is bounded over every
+    posture.
     """
     dt = P[P_DT]
     vr = P[P_VREST]
@@ -255,10 +272,49 @@ def holds(P, q1, q2):
     gch = (abs(P[P_G1]) + 2.0 * abs(P[P_G2])) * d
     need1 = 1e-3 * P[P_TMAX1] + 2.0 * (abs(m11) + abs(m12)) * brake + cor + gch
     need2 = 1e-3 * P[P_TMAX2] + 2.0 * (abs(m12) + abs(m22)) * brake + cor + gch
-    mg = P[P_MGRID] + d
+    if P[P_ROBUST] != 0.0:
+        r1, r2 = rest_deviation(P, q1, q2)
+        need1 += P[P_DG1] + P[P_DG2] + 2.0 * (abs(m11) * r1 + abs(m12) * r2)
+        need2 += P[P_DG2] + 2.0 * (abs(m12) * r1 + abs(m22) * r2)
+        if drift1 or drift2:
+            g1 = abs(P[P_G1]) + abs(P[P_G2])
+            g2 = abs(P[P_G2])
+    mg = P[P_MGRID] + d + P[P_NQ]
     return (P[P_TMAX1] - abs(g1) >= need1 and P[P_TMAX2] - abs(g2) >= need2
             and P[P_QMIN1] + mg <= q1 <= P[P_QMAX1] - mg
             and P[P_QMIN2] + mg <= q2 <= P[P_QMAX2] - mg)
+
+
+@njit(cache=True, inline="always")
+def rest_deviation(P, q1, q2):
+    """The worst-case plant's disturbance at rest at ``q`` [rad/s²] (gravity error and the
+    braking policy's answer to the noise), padded as :func:`guard.robust.worst_step` pads it."""
+    e1, e2 = model_deviation(P, q1, q2, 0.0, 0.0, 0.0, 0.0)
+    n1, n2 = noise_deviation(P, q1, q2, 0.0, 0.0)
+    return (e1 + n1) * DEVIATION_PAD, (e2 + n2) * DEVIATION_PAD
+
+
+@njit(cache=True)
+def settled(P, q1, q2, v1, v2):
+    """May the plan end here? Returns ``(settled, drift1, drift2)``.
+
+    Every joint at rest (``|q̇_i| ≤ v_rest``) or, with declared uncertainty, *drifting*: no
+    faster than twice the worst-case plant's drift speed ``r_i δt / c`` under β, and outside
+    both its buffers, whose depth was sized for a joint entering at that speed
+    (docs/design.md §11). A drifting joint never comes to rest on the worst-case plant (a
+    velocity-only brake cannot hold against a persistent disturbance); the buffer's position
+    feedback catches it.
+    """
+    vr = P[P_VREST]
+    r1 = abs(v1) <= vr
+    r2 = abs(v2) <= vr
+    if P[P_ROBUST] == 0.0 or (r1 and r2):
+        return r1 and r2, False, False
+    e1, e2 = rest_deviation(P, q1, q2)
+    k = 2.0 * P[P_DT] / P[P_CBRAKE]
+    d1 = (not r1) and abs(v1) <= max(vr, k * e1) and buffer_push(P, q1, 0) == 0.0
+    d2 = (not r2) and abs(v2) <= max(vr, k * e2) and buffer_push(P, q2, 1) == 0.0
+    return (r1 or d1) and (r2 or d2), d1, d2
 
 
 @njit(cache=True)
@@ -271,17 +327,16 @@ def rollout(P, q1, q2, v1, v2, lag, p1, p2, slack=0.0):
     Safe means: every step stays inside (:func:`step_inside`), and the plan reaches rest
     (``|q̇| ≤ v_rest``; one step late: at two consecutive points, so that the pending torque
     is a rest state's) where it provably :func:`holds`, within ``P_HSTEPS`` steps.
-    ``slack`` [rad] is added to the margin.
+    ``slack`` [rad] is added to the margin. With declared uncertainty every step is the
+    worst-case plant's (:func:`guard.robust.worst_step`) and the plan may also end
+    :func:`settled` by drift.
     """
-    dt = P[P_DT]
-    nsub = int(P[P_NSUB])
     mg = P[P_MGRID] + slack
-    vrest = P[P_VREST]
     hmax = int(P[P_HSTEPS])
     rest_prev = False
     for j in range(hmax):
-        rest = abs(v1) <= vrest and abs(v2) <= vrest
-        if rest and (lag == 0 or rest_prev) and holds(P, q1, q2):
+        rest, d1, d2 = settled(P, q1, q2, v1, v2)
+        if rest and (lag == 0 or rest_prev) and holds(P, q1, q2, d1, d2):
             return True, j
         rest_prev = rest
         if lag == 0:
@@ -289,7 +344,7 @@ def rollout(P, q1, q2, v1, v2, lag, p1, p2, slack=0.0):
         else:
             t1, t2 = p1, p2
             p1, p2 = backup_torque(P, q1, q2, v1, v2)
-        z = zoh_step(P, q1, q2, v1, v2, t1, t2, dt, nsub)
+        z = worst_step(P, q1, q2, v1, v2, t1, t2, True)
         if not _inside(P, z, mg):
             return False, j + 1
         q1, q2, v1, v2 = z[:4]
@@ -303,7 +358,7 @@ def emergency_torque(P, q1, q2, v1, v2, i):
     For a state with no safe plan (a joint too fast for its limit): the coupling makes the
     other joint absorb whatever joint ``i``'s hardest braking requires, instead of being held
     (which, when its torque limit is weak, throttles joint ``i``'s braking)."""
-    tgt = _braking_target(P, v1, v2)
+    tgt = _braking_target(P, q1, q2, v1, v2)
     tgt[1 - i] = 0.0
     blo = np.full(2, -np.inf)
     bhi = np.full(2, np.inf)
@@ -317,17 +372,14 @@ def emergency_torque(P, q1, q2, v1, v2, i):
 def plan_excursion(P, q1, q2, v1, v2, t1, t2):
     """Largest excursion beyond a limit [rad] (≤ 0: the smallest clearance, negated) of the
     plan "hold ``t`` for one step, then the braking policy", on the guard's model."""
-    dt = P[P_DT]
-    nsub = int(P[P_NSUB])
-    vrest = P[P_VREST]
     worst = -np.inf
     for j in range(int(P[P_HSTEPS])):
         if j > 0:
             t1, t2 = backup_torque(P, q1, q2, v1, v2)
-        q1, q2, v1, v2, lo1, hi1, lo2, hi2 = zoh_step(P, q1, q2, v1, v2, t1, t2, dt, nsub)
+        q1, q2, v1, v2, lo1, hi1, lo2, hi2 = worst_step(P, q1, q2, v1, v2, t1, t2, j > 0)
         worst = max(worst, hi1 - P[P_QMAX1], hi2 - P[P_QMAX2],
                     P[P_QMIN1] - lo1, P[P_QMIN2] - lo2)
-        if abs(v1) <= vrest and abs(v2) <= vrest:
+        if settled(P, q1, q2, v1, v2)[0]:
             break
     return worst
 
@@ -348,3 +400,39 @@ def fallback_torque(P, q1, q2, v1, v2):
             best = ex
             bt1, bt2 = t1, t2
     return bt1, bt2
+
+
+@njit(cache=True)
+def recovery_torque(P, q1, q2, v1, v2):
+    """Mode 4 (docs/design.md §11): bring a joint measured beyond a limit back inside.
+
+    A joint outside is driven by the computed-torque law (gains ``kp``, ``kv``) toward the
+    nearest point a stopping target inside (its buffer, the stop margin and the noise
+    bound); a joint inside brakes (β's target). A state inside the limits but too fast is
+    β's own braking. The torque is the realizable acceleration
+    nearest that wish, weighted against pushing any joint toward the limit it moves to
+    (:func:`pick_accel`): within the torque limits by construction.
+    """
+    if (P[P_QMIN1] <= q1 <= P[P_QMAX1]) and (P[P_QMIN2] <= q2 <= P[P_QMAX2]):
+        # only too fast: β brakes as hard as the coupled limits allow
+        return backup_torque(P, q1, q2, v1, v2)
+    tgt = _braking_target(P, q1, q2, v1, v2)
+    want = np.empty(2)
+    for i in range(2):
+        q = q1 if i == 0 else q2
+        v = v1 if i == 0 else v2
+        r_in = P[P_MHARD] + P[P_MSTOP] + P[P_BUF[i]] + 2.0 * P[P_NQ]
+        lo = P[P_QMIN[i]] + r_in
+        hi = P[P_QMAX[i]] - r_in
+        if lo > hi:
+            lo = hi = 0.5 * (P[P_QMIN[i]] + P[P_QMAX[i]])
+        if P[P_QMIN[i]] <= q <= P[P_QMAX[i]]:
+            want[i] = tgt[i]
+        else:
+            qt = min(max(q, lo), hi)
+            want[i] = P[P_KP] * (qt - q) - P[P_KV] * v
+    m11, m12, m22 = mass_matrix(P, q2)
+    s1, s2 = accel_scales(m11, m12, m22, P[P_TMAX1], P[P_TMAX2])
+    wlo, whi = limit_weights(P, q1, q2, v1, v2, s1, s2)
+    a1, a2 = _realizable(P, q1, q2, v1, v2, want, want, wlo, whi, np.zeros(2))
+    return _torque_of(P, q1, q2, v1, v2, a1, a2)

@@ -14,7 +14,7 @@ from numba import njit
 from .layout import P_A, P_B, P_D, P_G1, P_G2
 from .params import ArmParams
 
-__all__ = ["TwoLinkArm", "mass_matrix", "bias", "forward", "inverse", "zoh_step",
+__all__ = ["TwoLinkArm", "mass_matrix", "bias", "forward", "inverse", "zoh_step", "zoh_step_d",
            "forward_kinematics", "posture_grid"]
 
 
@@ -64,19 +64,34 @@ def zoh_step(m, q1, q2, dq1, dq2, t1, t2, dt, nsub):
     Returns ``(q1, q2, dq1, dq2, q1_lo, q1_hi, q2_lo, q2_hi)``: the end state and the range of
     each joint position over the sub-step grid (to catch a mid-step excursion).
     """
+    return zoh_step_d(m, q1, q2, dq1, dq2, t1, t2, dt, nsub, 0.0, 0.0)
+
+
+@njit(cache=True)
+def zoh_step_d(m, q1, q2, dq1, dq2, t1, t2, dt, nsub, d1, d2):
+    """:func:`zoh_step` with a constant acceleration ``d`` [rad/s²] added to the dynamics'
+    (the robust guard's worst-case plant, docs/design.md §11)."""
     h = dt / nsub
     lo1 = hi1 = q1
     lo2 = hi2 = q2
     for _ in range(nsub):
         a1, a2 = forward(m, q1, q2, dq1, dq2, t1, t2)
+        a1 += d1
+        a2 += d2
         k1q1, k1q2, k1v1, k1v2 = dq1, dq2, a1, a2
         a1, a2 = forward(m, q1 + 0.5 * h * k1q1, q2 + 0.5 * h * k1q2,
                          dq1 + 0.5 * h * k1v1, dq2 + 0.5 * h * k1v2, t1, t2)
+        a1 += d1
+        a2 += d2
         k2q1, k2q2, k2v1, k2v2 = dq1 + 0.5 * h * k1v1, dq2 + 0.5 * h * k1v2, a1, a2
         a1, a2 = forward(m, q1 + 0.5 * h * k2q1, q2 + 0.5 * h * k2q2,
                          dq1 + 0.5 * h * k2v1, dq2 + 0.5 * h * k2v2, t1, t2)
+        a1 += d1
+        a2 += d2
         k3q1, k3q2, k3v1, k3v2 = dq1 + 0.5 * h * k2v1, dq2 + 0.5 * h * k2v2, a1, a2
         a1, a2 = forward(m, q1 + h * k3q1, q2 + h * k3q2, dq1 + h * k3v1, dq2 + h * k3v2, t1, t2)
+        a1 += d1
+        a2 += d2
         k4q1, k4q2, k4v1, k4v2 = dq1 + h * k3v1, dq2 + h * k3v2, a1, a2
         q1 += h / 6.0 * (k1q1 + 2 * k2q1 + 2 * k3q1 + k4q1)
         q2 += h / 6.0 * (k1q2 + 2 * k2q2 + 2 * k3q2 + k4q2)

@@ -10,13 +10,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import layout as L
-from .dynamics import posture_grid, zoh_step
+from .dynamics import forward, posture_grid, zoh_step
 from .params import ArmParams, GuardParams, Limits
-from .backup import backup_torque
+from .backup import backup_torque, recovery_torque
+from .robust import fill_robust, model_deviation
 from .search import computed_torque, guard_step
 
 __all__ = ["Mode", "State", "Reference", "Command", "IntervalGuard", "default_margins",
-           "max_acceleration", "validate_inputs", "safe_torque", "fill_reference"]
+           "max_acceleration", "validate_inputs", "classify_inputs", "safe_torque", "fill_reference"]
 
 
 class Mode(enum.IntEnum):
@@ -25,7 +26,8 @@ class Mode(enum.IntEnum):
     NOMINAL = 0      #: nominal torque passed unchanged
     RESCHEDULED = 1  #: next velocity rescheduled (search or certified ray)
     FALLBACK = 2     #: no certified action: maximum braking
-    BAD_INPUT = 3    #: inputs not finite or out of range: defined safe output
+    BAD_INPUT = 3    #: inputs not finite or physically impossible: defined safe output
+    RECOVERING = 4   #: measured beyond a limit (or v_max): driven back inside, uncertified
 
 
 @dataclass(frozen=True)
@@ -112,9 +114,14 @@ def default_margins(arm: ArmParams, limits: Limits, dt: float) -> tuple[float, f
 
 
 #: A measured position this far beyond a limit [rad], or a speed this far (relative) beyond
-#: v_max, is rejected as bad input (mode 3); closer, it is taken as sensor noise and clamped.
+#: v_max, is rejected as bad input by the baselines (mode 3); closer, it is taken as sensor
+#: noise and clamped. The interval guard recovers instead (:func:`classify_inputs`).
 POSITION_TOLERANCE = 1e-3
 SPEED_TOLERANCE = 0.01
+#: Beyond these the interval guard calls a measurement physically impossible (mode 3): a
+#: position this far beyond a limit [rad], a speed this many times v_max.
+IMPOSSIBLE_POSITION = 1.0
+IMPOSSIBLE_SPEED = 3.0
 
 
 def validate_inputs(q, dq, limits: Limits, tol: float = POSITION_TOLERANCE) -> str:
@@ -128,6 +135,31 @@ def validate_inputs(q, dq, limits: Limits, tol: float = POSITION_TOLERANCE) -> s
         if abs(dq[i]) > limits.v_max[i] * (1 + SPEED_TOLERANCE):
             return f"dq{i + 1}={dq[i]:.6g} rad/s beyond ±{limits.v_max[i]:.6g}"
     return ""
+
+
+def classify_inputs(q, dq, limits: Limits, noise_q: float = 0.0) -> tuple[str, str]:
+    """``(kind, reason)`` of a measured state for the interval guard: ``"ok"``; ``"recover"``
+    (mode 4) when a position is beyond a limit by more than the noise bound, so the true
+    arm is outside, or a speed beyond ``v_max`` (1 % tolerance); ``"bad"`` (mode 3) when a
+    value is not finite or physically impossible (:data:`IMPOSSIBLE_POSITION`,
+    :data:`IMPOSSIBLE_SPEED`)."""
+    vals = [*q, *dq]
+    if not all(math.isfinite(v) for v in vals):
+        return "bad", f"non-finite state q={list(q)} dq={list(dq)}"
+    kind, why = "ok", ""
+    for i in range(2):
+        over = max(limits.q_min[i] - q[i], q[i] - limits.q_max[i])
+        if over > IMPOSSIBLE_POSITION:
+            return "bad", (f"q{i + 1}={q[i]:.6g} rad impossibly far beyond "
+                           f"[{limits.q_min[i]:.6g}, {limits.q_max[i]:.6g}]")
+        if abs(dq[i]) > IMPOSSIBLE_SPEED * limits.v_max[i]:
+            return "bad", f"dq{i + 1}={dq[i]:.6g} rad/s impossibly beyond ±{limits.v_max[i]:.6g}"
+        if over > noise_q and kind == "ok":
+            kind, why = "recover", (f"q{i + 1}={q[i]:.6g} rad beyond "
+                                    f"[{limits.q_min[i]:.6g}, {limits.q_max[i]:.6g}]")
+        if abs(dq[i]) > limits.v_max[i] * (1 + SPEED_TOLERANCE) and kind == "ok":
+            kind, why = "recover", f"dq{i + 1}={dq[i]:.6g} rad/s beyond ±{limits.v_max[i]:.6g}"
+    return kind, why
 
 
 def fill_reference(r, q1, q2, dq1, dq2, ddq1, ddq2, dt, qn1=None, qn2=None) -> None:
@@ -195,6 +227,7 @@ def param_vector(arm: ArmParams, limits: Limits, dt: float,
     P[L.P_LSITER] = 5
     P[L.P_ROLLOUT] = 1.0
     P[L.P_MSLACK] = 1e-8
+    fill_robust(P, arm, params)
     return P
 
 
@@ -280,13 +313,21 @@ class IntervalGuard:
         """
         use_tn = tau_nom is not None
         tn1, tn2 = tau_nom if use_tn else (0.0, 0.0)
-        bad = validate_inputs((q1, q2), (v1, v2), self.limits)
-        if not bad and not (math.isfinite(tn1) and math.isfinite(tn2)
-                            and all(map(math.isfinite, r))):
-            bad = "non-finite reference or nominal torque"
-        if bad:
+        kind, why = classify_inputs((q1, q2), (v1, v2), self.limits, self.params.noise_q)
+        if kind != "bad" and not (math.isfinite(tn1) and math.isfinite(tn2)
+                                  and all(map(math.isfinite, r))):
+            kind, why = "bad", "non-finite reference or nominal torque"
+        if kind == "bad":
             t1, t2 = self._safe_output((q1, q2), (v1, v2))
-            return t1, t2, int(Mode.BAD_INPUT), 0, t1, t2, float("nan"), bad
+            return t1, t2, int(Mode.BAD_INPUT), 0, t1, t2, float("nan"), why
+        if kind == "recover":
+            t0 = time.perf_counter_ns()
+            t1, t2 = recovery_torque(self.P, q1, q2, v1, v2)
+            decide = (time.perf_counter_ns() - t0) * 1e-3
+            self._remember(q1, q2, v1, v2, t1, t2)
+            if self._pending:
+                self._pending = self._pending[1:] + [(t1, t2)]
+            return t1, t2, int(Mode.RECOVERING), 0, t1, t2, decide, why
         if self.timing == 1:
             self._identify(q1, q2, v1, v2)
         shift = 0.0
@@ -368,6 +409,9 @@ class IntervalGuard:
         x = np.array((q1, q2, v1, v2))
         gs = np.array(zoh_step(P, *self._x_prev, *self._last, self.dt, nsub)[:4])
         jac = np.array(zoh_step(P, *self._x_prev, *self._last2, self.dt, nsub)[:4])
+        if P[L.P_ROBUST] != 0.0:
+            self._identify_robust(x, gs, jac)
+            return
         gap = float(np.max(np.abs(gs - jac)))
         if gap <= self._ID_GAP:
             return
@@ -376,6 +420,28 @@ class IntervalGuard:
         if e_gs <= self._ID_MATCH * gap and e_j >= 0.5 * gap:
             self.timing = 0
         elif e_j <= self._ID_MATCH * gap and e_gs >= 0.5 * gap:
+            self.timing = 2
+
+    def _identify_robust(self, x, gs, jac) -> None:
+        """:meth:`_identify` under declared uncertainty: a prediction *matches* when the
+        measurement lies within what the parameter and noise boxes allow around it (twice
+        the one-step deviation bound, the noise of both measurements), and the timing is
+        locked only when one matches and the other is out of reach of that bound."""
+        P = self.P
+        dt = self.dt
+        tol = np.empty(4)
+        worst = np.zeros(2)
+        for tau in (self._last, self._last2):
+            a = forward(P, *self._x_prev, *tau)
+            worst = np.maximum(worst, model_deviation(P, *self._x_prev, *a))
+        nq, nv = self.params.noise_q, self.params.noise_dq
+        tol[:2] = 2 * nq + nv * dt + worst * dt * dt
+        tol[2:] = 2 * nv + 2 * worst * dt
+        fit_gs = bool(np.all(np.abs(x - gs) <= tol))
+        fit_j = bool(np.all(np.abs(x - jac) <= tol))
+        if fit_gs and np.any(np.abs(x - jac) > 2 * tol):
+            self.timing = 0
+        elif fit_j and np.any(np.abs(x - gs) > 2 * tol):
             self.timing = 2
 
     def _safe_output(self, q, dq) -> tuple[float, float]:

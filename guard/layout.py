@@ -52,6 +52,22 @@ PARAM_FIELDS = (
     ("ROLLOUT", "1: accept only when the backup plan from the next state is safe"),
     # Robustness of the chain to the plant integrating a little differently (§4.4).
     ("MSLACK", "extra margin a new action must clear beyond the backup's [rad]"),
+    # Declared uncertainty (docs/design.md §11); all zero for the exact-model guard.
+    ("ROBUST", "1: certify every plant in the parameter box and every true state in the noise box"),
+    ("DG1", "largest deviation of the true g1 over the parameter box [N·m]"),
+    ("DG2", "largest deviation of the true g2 over the parameter box [N·m]"),
+    ("GRAV", "gravity g of the model [m/s²]"),
+    ("XM1", "model m1 [kg]"), ("XM2", "model m2 [kg]"), ("XL1", "model l1 [m]"),
+    ("XLC1", "model lc1 [m]"), ("XLC2", "model lc2 [m]"),
+    ("RM1", "radius of the box in m1 [kg]"), ("RM2", "radius in m2 [kg]"),
+    ("RL1", "radius in l1 [m]"), ("RLC1", "radius in lc1 [m]"), ("RLC2", "radius in lc2 [m]"),
+    ("RI1", "radius in I1 [kg·m²]"), ("RI2", "radius in I2 [kg·m²]"),
+    ("DEVPAD", "factor on the first-order deviation bound for the second-order terms [-]"),
+    ("NQ", "bound on the position measurement error [rad]"),
+    ("NDQ", "bound on the speed measurement error [rad/s]"),
+    ("KBUF", "position feedback of the robust braking policy inside a buffer, κ_b δt [-]"),
+    ("BUF1", "depth of joint 1's buffer at each limit [rad]"),
+    ("BUF2", "depth of joint 2's buffer at each limit [rad]"),
 )
 P_SIZE = len(PARAM_FIELDS)
 (P_A, P_B, P_D, P_G1, P_G2,
@@ -62,13 +78,17 @@ P_SIZE = len(PARAM_FIELDS)
  P_KP, P_KV, P_OBJ, P_REFINE,
  P_SAMPLES,
  P_MGRID, P_CBRAKE, P_VREST, P_HSTEPS,
- P_LSITER, P_ROLLOUT, P_MSLACK) = range(P_SIZE)
+ P_LSITER, P_ROLLOUT, P_MSLACK,
+ P_ROBUST, P_DG1, P_DG2, P_GRAV, P_XM1, P_XM2, P_XL1, P_XLC1, P_XLC2,
+ P_RM1, P_RM2, P_RL1, P_RLC1, P_RLC2, P_RI1, P_RI2, P_DEVPAD,
+ P_NQ, P_NDQ, P_KBUF, P_BUF1, P_BUF2) = range(P_SIZE)
 
 #: Per-joint fields as pairs, indexed by joint (0 or 1).
 P_QMIN = (P_QMIN1, P_QMIN2)
 P_QMAX = (P_QMAX1, P_QMAX2)
 P_VMAX = (P_VMAX1, P_VMAX2)
 P_TMAX = (P_TMAX1, P_TMAX2)
+P_BUF = (P_BUF1, P_BUF2)
 
 #: ``(name, meaning)`` of each field of ``r``, the reference at time t.
 REF_FIELDS = (

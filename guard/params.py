@@ -12,7 +12,12 @@ import numpy as np
 from .gains import critical_kv
 
 __all__ = ["ArmParams", "Limits", "GuardParams", "PAPER_ARM", "PAPER_HIGH", "PAPER_LOW",
-           "LIMIT_PRESETS"]
+           "LIMIT_PRESETS", "BOUND_NAMES"]
+
+#: Arm parameters the guard accepts bounds on (``<name>_min``, ``<name>_max``); the relative
+#: ``param_uncertainty`` covers all but the lengths, which are usually known exactly.
+BOUND_NAMES = ("m1", "m2", "l1", "l2", "lc1", "lc2", "I1", "I2")
+RELATIVE_NAMES = ("m1", "m2", "lc1", "lc2", "I1", "I2")
 
 
 def _f(default, unit, doc, **extra):
@@ -166,6 +171,28 @@ class GuardParams:
     objective: str = _f("nominal", None, "'nominal' (closest to the nominal velocity) or "
                         "'paper' (eq 30)")
     refine_iters: int = _f(12, None, "bisection steps refining the chosen velocity")
+    # Declared uncertainty (docs/design.md §11): the certificate then covers every plant in
+    # the parameter box and every true state within the noise bounds of the measured one.
+    param_uncertainty: float = _f(0.0, None, "relative bound on m1, m2, lc1, lc2, I1, I2 "
+                                  "(0.1: every true value within +-10 % of the model's)")
+    noise_q: float = _f(0.0, "rad", "bound on the position measurement error |q_meas - q|")
+    noise_dq: float = _f(0.0, "rad/s", "bound on the speed measurement error |dq_meas - dq|")
+    m1_min: float | None = _f(None, "kg", "lower bound on the true m1 (default: from param_uncertainty; l1, l2: exact)")
+    m1_max: float | None = _f(None, "kg", "upper bound on the true m1 (default: from param_uncertainty; l1, l2: exact)")
+    m2_min: float | None = _f(None, "kg", "lower bound on the true m2 (default: from param_uncertainty; l1, l2: exact)")
+    m2_max: float | None = _f(None, "kg", "upper bound on the true m2 (default: from param_uncertainty; l1, l2: exact)")
+    l1_min: float | None = _f(None, "m", "lower bound on the true l1 (default: from param_uncertainty; l1, l2: exact)")
+    l1_max: float | None = _f(None, "m", "upper bound on the true l1 (default: from param_uncertainty; l1, l2: exact)")
+    l2_min: float | None = _f(None, "m", "lower bound on the true l2 (default: from param_uncertainty; l1, l2: exact)")
+    l2_max: float | None = _f(None, "m", "upper bound on the true l2 (default: from param_uncertainty; l1, l2: exact)")
+    lc1_min: float | None = _f(None, "m", "lower bound on the true lc1 (default: from param_uncertainty; l1, l2: exact)")
+    lc1_max: float | None = _f(None, "m", "upper bound on the true lc1 (default: from param_uncertainty; l1, l2: exact)")
+    lc2_min: float | None = _f(None, "m", "lower bound on the true lc2 (default: from param_uncertainty; l1, l2: exact)")
+    lc2_max: float | None = _f(None, "m", "upper bound on the true lc2 (default: from param_uncertainty; l1, l2: exact)")
+    I1_min: float | None = _f(None, "kg.m2", "lower bound on the true I1 (default: from param_uncertainty; l1, l2: exact)")
+    I1_max: float | None = _f(None, "kg.m2", "upper bound on the true I1 (default: from param_uncertainty; l1, l2: exact)")
+    I2_min: float | None = _f(None, "kg.m2", "lower bound on the true I2 (default: from param_uncertainty; l1, l2: exact)")
+    I2_max: float | None = _f(None, "kg.m2", "upper bound on the true I2 (default: from param_uncertainty; l1, l2: exact)")
 
     def __post_init__(self):
         _check_positive(self, ["kp", "eps"])
@@ -183,12 +210,33 @@ class GuardParams:
                 raise ValueError(f"GuardParams.{n} must be a non-negative integer, got {v!r}")
         if self.max_boxes < 1:
             raise ValueError("GuardParams.max_boxes must be >= 1")
+        for n in ("param_uncertainty", "noise_q", "noise_dq"):
+            v = getattr(self, n)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"GuardParams.{n} must be a finite number >= 0, got {v!r}")
+        if self.param_uncertainty >= 0.5:
+            raise ValueError(f"GuardParams.param_uncertainty must be < 0.5, got {self.param_uncertainty!r}")
+        for n in BOUND_NAMES:
+            lo, hi = getattr(self, f"{n}_min"), getattr(self, f"{n}_max")
+            for side, v in (("min", lo), ("max", hi)):
+                if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float))
+                                      or not (math.isfinite(v) and v > 0)):
+                    raise ValueError(f"GuardParams.{n}_{side} must be a finite number > 0 or None, got {v!r}")
+            if lo is not None and hi is not None and lo > hi:
+                raise ValueError(f"GuardParams.{n}_min must be <= {n}_max, got {lo!r} > {hi!r}")
         if self.objective not in ("nominal", "paper"):
             raise ValueError(f"GuardParams.objective must be 'nominal' or 'paper', got {self.objective!r}")
 
     @property
     def kv_eff(self) -> float:
         return critical_kv(self.kp) if self.kv is None else float(self.kv)
+
+    @property
+    def robust(self) -> bool:
+        """Does the guard cover anything beyond its exact model and an exact measurement?"""
+        return (self.param_uncertainty > 0 or self.noise_q > 0 or self.noise_dq > 0
+                or any(getattr(self, f"{n}_{s}") is not None for n in BOUND_NAMES
+                       for s in ("min", "max")))
 
 
 #: The paper's arm and its two torque-limit cases (Section V): the one place these numbers

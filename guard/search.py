@@ -35,12 +35,16 @@ from .backup import (accel_scales, backup_torque, fallback_torque, limit_weights
 from .certificate import certify_state
 from .dynamics import bias, inverse, mass_matrix, solve2, zoh_step
 from .interval import add, scale
+from .robust import noise_shift, strict_shift, worst_step
 from .layout import (P_BUDGET, P_DT, P_EPS, P_KP, P_KV, P_LSITER, P_MGRID, P_MHARD, P_MSLACK,
-                     P_MSTOP, P_NSUB, P_OBJ, P_QMAX, P_QMAX1, P_QMAX2, P_QMIN, P_QMIN1, P_QMIN2,
+                     P_MSTOP, P_NQ, P_NSUB, P_OBJ, P_QMAX, P_QMAX1, P_QMAX2, P_QMIN, P_QMIN1, P_QMIN2,
                      P_REFINE, P_ROLLOUT, P_TMAX, P_TMAX1, P_TMAX2, P_VMAX, P_VMAX1, P_VMAX2,
                      R_DDQ1, R_DDQ2, R_DQ1, R_DQ2, R_Q1, R_Q2, R_QN1, R_QN2)
 
 MODE_NOMINAL, MODE_RESCHEDULED, MODE_FALLBACK, MODE_BAD_INPUT = 0, 1, 2, 3
+#: One-step deviation bounds a new action's next state is moved toward the limits before
+#: its plan is checked, under declared uncertainty (:func:`guard.robust.strict_shift`).
+STRICT_SHIFT = 3.0
 
 #: What every stage of one guard step shares: the measured state ``q`` [rad], ``dq``
 #: [rad/s], the mass matrix ``M = [[m11, m12], [m12, m22]]`` and bias ``h = C q̇ + G``
@@ -285,10 +289,17 @@ def accept(P, q1, q2, dq1, dq2, t1, t2, xj, bj, timing, strict=True):
     if P[P_ROLLOUT] == 0.0:
         return exact_check(P, q1, q2, dq1, dq2, t1, t2) == 1
     sl = P[P_MSLACK] if strict else 0.0
+    # With measurement noise (§11) the step starts from the worst true state; a new action's
+    # plan starts two errors further still, so the next step's re-planned backup (from a
+    # measurement that is one error off a true state the worst-case step bounds) is a
+    # milder case of it.
+    ks = STRICT_SHIFT if strict else 0.0
     if timing != 2:
-        ok, n1, n2, w1, w2 = step_inside(P, q1, q2, dq1, dq2, t1, t2, sl)
+        x1, x2, x3, x4 = noise_shift(P, q1, q2, dq1, dq2, 1.0)
+        ok, n1, n2, w1, w2 = step_inside(P, x1, x2, x3, x4, t1, t2, sl)
         if not ok:
             return False
+        n1, n2, w1, w2 = strict_shift(P, x1, x2, x3, x4, t1, t2, n1, n2, w1, w2, ks)
         safe, _ = rollout(P, n1, n2, w1, w2, 0, 0.0, 0.0, sl)
         if not safe:
             return False
@@ -296,6 +307,7 @@ def accept(P, q1, q2, dq1, dq2, t1, t2, xj, bj, timing, strict=True):
         ok, n1, n2, w1, w2 = step_inside(P, xj[0], xj[1], xj[2], xj[3], t1, t2, sl)
         if not ok:
             return False
+        n1, n2, w1, w2 = strict_shift(P, xj[0], xj[1], xj[2], xj[3], t1, t2, n1, n2, w1, w2, ks)
         safe, _ = rollout(P, n1, n2, w1, w2, 1, bj[0], bj[1], sl)
         if not safe:
             return False
@@ -315,7 +327,8 @@ def jacobi_world(P, s, pu1, pu2, timing):
     xj = np.zeros(4)
     bj = np.zeros(2)
     if timing != 0 and P[P_ROLLOUT] != 0.0:
-        zj = zoh_step(P, s.q1, s.q2, s.dq1, s.dq2, pu1, pu2, P[P_DT], int(P[P_NSUB]))
+        x1, x2, x3, x4 = noise_shift(P, s.q1, s.q2, s.dq1, s.dq2, 1.0)
+        zj = worst_step(P, x1, x2, x3, x4, pu1, pu2, False)
         xj[0], xj[1], xj[2], xj[3] = zj[0], zj[1], zj[2], zj[3]
         bj[0], bj[1] = backup_torque(P, xj[0], xj[1], xj[2], xj[3])
     return xj, bj
@@ -387,7 +400,7 @@ def target_velocity(P, s, tn1, tn2, qn1, qn2):
     if P[P_ROLLOUT] != 0.0:
         # aim a little inside the margin a new action must clear, so that a joint resting
         # at it is drawn back in rather than held on the boundary
-        ms = max(ms, P[P_MGRID] + 4.0 * P[P_MSLACK])
+        ms = max(ms, P[P_MGRID] + 4.0 * P[P_MSLACK]) + 3.0 * P[P_NQ]
     wt1 = max(min(wt1, kap * (P[P_QMAX1] - ms - s.q1)), -kap * (s.q1 - P[P_QMIN1] - ms))
     wt2 = max(min(wt2, kap * (P[P_QMAX2] - ms - s.q2)), -kap * (s.q2 - P[P_QMIN2] - ms))
     return wt1, wt2

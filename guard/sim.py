@@ -17,7 +17,52 @@ from .guard import Reference, State
 from .metrics import Metrics, compute_metrics
 from .params import ArmParams, Limits
 
-__all__ = ["Plant", "Trace", "simulate", "plant_substeps"]
+__all__ = ["Plant", "Trace", "Noise", "simulate", "plant_substeps"]
+
+NOISE_KINDS = ("gaussian", "uniform", "worst")
+
+
+@dataclass(frozen=True)
+class Noise:
+    """Measurement error added to what the controller sees (never to the plant).
+
+    Attributes
+    ----------
+    kind : str
+        ``"gaussian"`` (standard deviation ``q`` [rad] and ``dq`` [rad/s]), ``"uniform"``
+        (uniform in ``[−q, q]`` and ``[−dq, dq]``) or ``"worst"``: at the bound, each joint's
+        measurement shifted away from the limit it moves to (at rest: the nearer) and its
+        speed toward that limit understated, so that it looks safer than it is.
+    q, dq : float
+        Scale [rad], [rad/s]; 0 for none.
+    """
+
+    kind: str = "gaussian"
+    q: float = 0.0
+    dq: float = 0.0
+
+    def __post_init__(self):
+        if self.kind not in NOISE_KINDS:
+            raise ValueError(f"Noise.kind must be one of {NOISE_KINDS}, got {self.kind!r}")
+        for n in ("q", "dq"):
+            v = getattr(self, n)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise ValueError(f"Noise.{n} must be a finite number >= 0, got {v!r}")
+
+    @property
+    def active(self) -> bool:
+        return self.q > 0 or self.dq > 0
+
+    def sample(self, rng, q, dq, limits: Limits):
+        """``(q_meas, dq_meas)`` for the true state ``(q, dq)``, shape (2,) each."""
+        if self.kind == "gaussian":
+            return q + rng.normal(0, self.q, 2), dq + rng.normal(0, self.dq, 2)
+        if self.kind == "uniform":
+            return q + rng.uniform(-self.q, self.q, 2), dq + rng.uniform(-self.dq, self.dq, 2)
+        up = np.where(np.abs(dq) > 1e-9, dq > 0,
+                      np.array(limits.q_max) - q < q - np.array(limits.q_min))
+        s = np.where(up, 1.0, -1.0)
+        return q - s * self.q, dq - s * self.dq
 
 
 def plant_substeps(dt: float, max_substep: float = 1e-4) -> int:
@@ -113,12 +158,13 @@ class Trace:
 
 def simulate(controller, plant: Plant, reference, dt: float, t_end: float,
              noise_std: float = 0.0, seed: int = 0, progress=None,
-             delay_steps: int = 0) -> Trace:
+             delay_steps: int = 0, noise: Noise | None = None) -> Trace:
     """Run ``controller`` on ``plant`` following ``reference`` (Gauss–Seidel, no delay).
 
     ``controller`` is anything with ``step(State, Reference) -> Command``; ``reference`` a
     callable ``t -> (q, dq, ddq)``. ``noise_std`` [rad, rad/s] adds seeded Gaussian
-    measurement noise to what the controller sees (never to the plant).
+    measurement noise to what the controller sees (never to the plant); ``noise``
+    (:class:`Noise`) replaces it with another kind.
     ``delay_steps`` makes the plant apply each command that many steps late (zero torque
     before the first one arrives), as a Jacobi master does.
     """
@@ -151,7 +197,9 @@ def simulate(controller, plant: Plant, reference, dt: float, t_end: float,
             break
         ref_next = reference(t + dt)
         q_meas, dq_meas = plant.q, plant.dq
-        if noise_std > 0:
+        if noise is not None and noise.active:
+            q_meas, dq_meas = noise.sample(rng, q_meas, dq_meas, plant.limits)
+        elif noise_std > 0:
             q_meas = q_meas + rng.normal(0, noise_std, 2)
             dq_meas = dq_meas + rng.normal(0, noise_std, 2)
         st = State(q_meas, dq_meas)

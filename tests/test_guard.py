@@ -116,11 +116,17 @@ def test_bad_inputs_give_mode_3_and_defined_output():
     ref = Reference(np.zeros(2), np.zeros(2), np.zeros(2))
     c = g.step(State(np.array([math.nan, 0.0]), np.zeros(2)), ref)
     assert c.mode == Mode.BAD_INPUT and np.all(c.tau == 0) and "non-finite" in c.note
+    # beyond a limit but physically possible: recovery (mode 4), driven back inside
     c = g.step(State(np.array([3.0, 0.0]), np.array([1.0, 0.0])), ref)
-    assert c.mode == Mode.BAD_INPUT and "q1" in c.note
+    assert c.mode == Mode.RECOVERING and "q1" in c.note
     assert np.all(np.abs(c.tau) <= np.array(PAPER_HIGH.tau_max))
     assert c.tau[0] < 0, "brakes a joint moving up"
     c = g.step(State(np.zeros(2), np.array([0.0, 5.0])), ref)
+    assert c.mode == Mode.RECOVERING and "dq2" in c.note
+    # impossible: mode 3, braking toward rest
+    c = g.step(State(np.array([2.0944 + 1.5, 0.0]), np.array([1.0, 0.0])), ref)
+    assert c.mode == Mode.BAD_INPUT and "q1" in c.note and c.tau[0] < 0
+    c = g.step(State(np.zeros(2), np.array([0.0, 10.0])), ref)
     assert c.mode == Mode.BAD_INPUT and "dq2" in c.note
     c = g.step(State(np.zeros(2), np.zeros(2)), Reference(np.array([math.inf, 0]), np.zeros(2), np.zeros(2)))
     assert c.mode == Mode.BAD_INPUT
