@@ -184,25 +184,27 @@ def model_deviation(P, q1, q2, v1, v2, a1, a2):
 @njit(cache=True)
 def noise_deviation(P, q1, q2, a1, a2):
     """Bound ``(e1, e2)`` [rad/s²] on the acceleration error of the braking policy evaluated
-    at a measurement within the noise box instead of the true state: its target moves by
-    ``c (n_dq + κ_b n_q)/δt``, and the model's ``M`` and ``G`` at a posture ``n_q`` off change
-    its torque by at most ``2|b| n_q |a| + (|g1| + 2|g2|) n_q``."""
+    at a measurement within the noise box instead of the true state.
+
+    Its target acceleration moves by ``c (n_dq + κ_b n_q)/δt`` per joint, which the torque
+    ``M Δa*`` realizes on the plant up to the box's deviation (``M_p⁻¹ M ≈ I``); the model's
+    ``M`` and ``G`` at a posture ``n_q`` off add a torque of at most ``2|b| n_q |a|`` and
+    ``(|g1| + 2|g2|) n_q``, whose sign is unknown, through ``|M⁻¹|``.
+    """
     nq = P[P_NQ]
     nv = P[P_NDQ]
     if nq == 0.0 and nv == 0.0:
         return 0.0, 0.0
     dt = P[P_DT]
-    da = P[P_CBRAKE] * (nv + P[P_KBUF] / dt * nq) / dt
+    f = 1.0 + P[P_DEVPAD] * _rel_spread(P)
+    da = f * P[P_CBRAKE] * (nv + P[P_KBUF] / dt * nq) / dt
     m11, m12, m22 = mass_matrix(P, q2)
     gq = (abs(P[P_G1]) + 2.0 * abs(P[P_G2])) * nq
-    t1 = (abs(m11) + abs(m12)) * da + 2.0 * abs(P[P_B]) * nq * (abs(a1) + abs(a2)) + gq
-    t2 = (abs(m12) + abs(m22)) * da + 2.0 * abs(P[P_B]) * nq * abs(a1) + gq
-    # the torque error's sign is unknown per joint: M⁻¹ on each unit vector, and the plant's
-    # inverse differs from the model's by the deviation factor
+    t1 = 2.0 * abs(P[P_B]) * nq * (abs(a1) + abs(a2)) + gq
+    t2 = 2.0 * abs(P[P_B]) * nq * abs(a1) + gq
     w11, w21 = _solve_abs(m11, m12, m22, 1.0, 0.0)
     w12, w22 = _solve_abs(m11, m12, m22, 0.0, 1.0)
-    f = 1.0 + P[P_DEVPAD] * _rel_spread(P)
-    return f * (w11 * t1 + w12 * t2), f * (w21 * t1 + w22 * t2)
+    return da + f * (w11 * t1 + w12 * t2), da + f * (w21 * t1 + w22 * t2)
 
 
 @njit(cache=True, inline="always")
