@@ -211,7 +211,29 @@ def uncertain(entry: dict, y, uncertainty: float = 0.0, noise: dict | None = Non
     if guard:
         e["guard"] = guard
         e["description"] += f", plant within ±{uncertainty:g}, noise {noise or 'none'}"
+        _feasible_for_the_box(e, uncertainty)
     return e
+
+
+def _feasible_for_the_box(e: dict, u: float) -> None:
+    """Keep an uncertain scenario feasible for every plant the guard is told about, as
+    :func:`entry_from_unit` keeps a certain one feasible for its arm: the torque limits grow
+    by ``(1 + u)³`` (what ``m lc²`` and ``m lc`` can grow by), so every plant of the box can
+    do what the model can, and a moving start whose stop the worst-case plan cannot
+    witness starts at rest instead."""
+    from guard.backup import rollout
+    from guard.guard import param_vector
+    from guard.params import GuardParams
+    lim = e["limits"]
+    lim = {**lim, "tau_max": [_r(t * (1 + u) ** 3, 6) for t in lim["tau_max"]]}
+    e["limits"] = lim
+    arm = ArmParams(**e["arm"])
+    P = param_vector(arm, Limits(**{k: tuple(v) for k, v in lim.items()}), e["dt"],
+                     GuardParams(**e["guard"]))
+    lags = (0, 1) if e["master"] == "jacobi" else (0,)
+    q, dq = e["q0"], e["dq0"]
+    if any(dq) and not all(rollout(P, *q, *dq, lag, 0.0, 0.0)[0] for lag in lags):
+        e["dq0"] = [0.0, 0.0]
 
 
 def random_entries(n: int, seed: int = 0, uncertainty: float = 0.0, noise: dict | None = None,

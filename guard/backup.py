@@ -18,6 +18,8 @@ converges when the master applies every torque one step late (the lagged recurre
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 
@@ -25,7 +27,8 @@ from .dynamics import bias, mass_matrix
 from .layout import (P_B, P_BUF, P_CBRAKE, P_DG1, P_DG2, P_DT, P_G1, P_G2, P_HSTEPS, P_KP, P_KV,
                      P_MGRID, P_MHARD, P_MSTOP, P_NDQ, P_NQ, P_QMAX, P_QMAX1, P_QMAX2, P_QMIN, P_QMIN1, P_QMIN2, P_ROBUST, P_TMAX1,
                      P_TMAX2, P_VMAX1, P_VMAX2, P_VREST)
-from .robust import DEVIATION_PAD, buffer_push, model_deviation, noise_deviation, worst_step
+from .robust import (DEVIATION_PAD, buffer_push, model_deviation, noise_deviation, target_noise,
+                     worst_step)
 
 __all__ = ["pick_accel", "limit_weights", "backup_accel", "backup_torque", "holds", "settled",
            "rest_deviation", "rollout", "recovery_torque",
@@ -256,8 +259,8 @@ def holds(P, q1, q2, drift1=False, drift2=False):
     torque at ``v_rest`` and the change of ``G`` over ``d`` (``(|g1| + 2|g2|) d``), and the
     positions have ``d`` to spare beyond the plan margin.
 
-    With declared uncertainty (§11) the slack also covers the box's gravity error and twice
-    the torque that cancels the worst disturbance at rest; a joint that ends *drifting*
+    With declared uncertainty (§11) the slack also covers twice the box's gravity error and
+    the torque error of β's answer to the noise; a joint that ends *drifting*
     (``drift_i``: slower than twice the worst-case drift speed, outside its buffers, see
     :func:`settled`) may go anywhere up to its buffer, so its gravity is bounded over every
     posture.
@@ -273,12 +276,19 @@ def holds(P, q1, q2, drift1=False, drift2=False):
     need1 = 1e-3 * P[P_TMAX1] + 2.0 * (abs(m11) + abs(m12)) * brake + cor + gch
     need2 = 1e-3 * P[P_TMAX2] + 2.0 * (abs(m12) + abs(m22)) * brake + cor + gch
     if P[P_ROBUST] != 0.0:
-        r1, r2 = rest_deviation(P, q1, q2)
-        need1 += P[P_DG1] + P[P_DG2] + 2.0 * (abs(m11) * r1 + abs(m12) * r2)
-        need2 += P[P_DG2] + 2.0 * (abs(m12) * r1 + abs(m22) * r2)
-        if drift1 or drift2:
+        drift = drift1 or drift2
+        if drift:
             g1 = abs(P[P_G1]) + abs(P[P_G2])
             g2 = abs(P[P_G2])
+        # the plant's gravity may differ by the box's deviation, and β's answer to the noise
+        # adds its target's error: twice both, as for the braking
+        c1 = 1.0 if drift else abs(math.cos(q1))
+        c12 = 1.0 if drift else abs(math.cos(q1 + q2))
+        dn1 = target_noise(P, q1, 0)
+        dn2 = target_noise(P, q2, 1)
+        gq = (abs(P[P_G1]) + 2.0 * abs(P[P_G2])) * P[P_NQ]
+        need1 += 2.0 * (P[P_DG1] * c1 + P[P_DG2] * c12 + abs(m11) * dn1 + abs(m12) * dn2 + gq)
+        need2 += 2.0 * (P[P_DG2] * c12 + abs(m12) * dn1 + abs(m22) * dn2 + gq)
     mg = P[P_MGRID] + d + P[P_NQ]
     return (P[P_TMAX1] - abs(g1) >= need1 and P[P_TMAX2] - abs(g2) >= need2
             and P[P_QMIN1] + mg <= q1 <= P[P_QMAX1] - mg

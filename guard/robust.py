@@ -30,7 +30,7 @@ from .layout import (P_B, P_BUF, P_CBRAKE, P_DEVPAD, P_DG1, P_DG2, P_DT, P_G1, P
 from .params import BOUND_NAMES, RELATIVE_NAMES, ArmParams, GuardParams
 
 __all__ = ["param_box", "fill_robust", "model_deviation", "noise_deviation", "toward",
-           "worst_step", "strict_shift", "buffer_push", "noise_shift", "KBUF", "DEVIATION_PAD"]
+           "worst_step", "strict_shift", "buffer_push", "noise_shift", "target_noise", "KBUF", "DEVIATION_PAD"]
 
 #: Position feedback of the robust braking policy inside a buffer, κ_b δt: with the braking
 #: cap c = 1/4 the buffer's closed loop has the real roots 0.93 and 0.82, so its response to
@@ -195,16 +195,28 @@ def noise_deviation(P, q1, q2, a1, a2):
     nv = P[P_NDQ]
     if nq == 0.0 and nv == 0.0:
         return 0.0, 0.0
-    dt = P[P_DT]
     f = 1.0 + P[P_DEVPAD] * _rel_spread(P)
-    da = f * P[P_CBRAKE] * (nv + P[P_KBUF] / dt * nq) / dt
+    da1 = f * target_noise(P, q1, 0)
+    da2 = f * target_noise(P, q2, 1)
     m11, m12, m22 = mass_matrix(P, q2)
     gq = (abs(P[P_G1]) + 2.0 * abs(P[P_G2])) * nq
     t1 = 2.0 * abs(P[P_B]) * nq * (abs(a1) + abs(a2)) + gq
     t2 = 2.0 * abs(P[P_B]) * nq * abs(a1) + gq
     w11, w21 = _solve_abs(m11, m12, m22, 1.0, 0.0)
     w12, w22 = _solve_abs(m11, m12, m22, 0.0, 1.0)
-    return da + f * (w11 * t1 + w12 * t2), da + f * (w21 * t1 + w22 * t2)
+    return da1 + f * (w11 * t1 + w12 * t2), da2 + f * (w21 * t1 + w22 * t2)
+
+
+@njit(cache=True, inline="always")
+def target_noise(P, q, i):
+    """How far [rad/s²] a measurement error moves joint ``i``'s braking target
+    ``−c (v − v*)/δt``: by ``c n_dq/δt``, and where the buffer's push ``v*`` acts (within
+    ``n_q`` of it) by ``c κ_b n_q/δt²`` more."""
+    dt = P[P_DT]
+    nq = P[P_NQ]
+    b = P[P_BUF[i]]
+    near = q + nq > P[P_QMAX[i]] - b or q - nq < P[P_QMIN[i]] + b
+    return P[P_CBRAKE] * (P[P_NDQ] + (P[P_KBUF] / dt * nq if near else 0.0)) / dt
 
 
 @njit(cache=True, inline="always")

@@ -1,0 +1,175 @@
+"""The robust guard (docs/design.md §11): declared parameter box and measurement noise.
+
+- the deviation bound against dense sampling of the parameter box (and it is not loose by
+  construction: without its second-order pad it is exceeded);
+- the box and its validation; the exact-model guard is untouched when nothing is declared;
+- the worst-case plant's direction, the noise shift;
+- closed loop on the plant: plants anywhere in ±10 % (corners included), bounded uniform
+  and worst-case noise, both together, at 1, 5 and 20 ms under both master orderings: no
+  violation of the *true* state;
+- recovery (mode 4) from 1e-3, 1e-2 and 0.1 rad beyond a limit, at rest and moving out.
+"""
+import itertools
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from guard import PAPER_ARM, PAPER_HIGH, PAPER_LOW, GuardParams, IntervalGuard, Limits, Mode
+from guard import layout as L
+from guard.dynamics import forward
+from guard.guard import param_vector
+from guard.params import ArmParams
+from guard.reference import make_reference
+from guard.robust import model_deviation, noise_shift, param_box, toward, worst_step
+from guard.sim import Noise, Plant, simulate
+
+VERTICAL = ArmParams(2.0, 0.5, 0.3, 0.5, 0.1, 0.35, 0.01, 0.02, 9.81)
+VERTICAL_LIM = Limits((-1.5, -2.0), (1.2, 2.5), (2.0, 3.0), (12.0, 4.0))
+NAMES = ("m1", "m2", "lc1", "lc2", "I1", "I2")
+
+
+def _plants(arm, u, rng, n_random):
+    """Every corner of the ±u box over NAMES, and ``n_random`` plants inside it."""
+    for s in itertools.product((1 - u, 1 + u), repeat=len(NAMES)):
+        yield replace(arm, **{k: getattr(arm, k) * f for k, f in zip(NAMES, s)})
+    for _ in range(n_random):
+        yield replace(arm, **{k: getattr(arm, k) * rng.uniform(1 - u, 1 + u) for k in NAMES})
+
+
+@pytest.mark.parametrize("arm", [PAPER_ARM, VERTICAL], ids=["paper", "vertical"])
+@pytest.mark.parametrize("u", [0.02, 0.1, 0.3])
+def test_deviation_bound_holds_over_dense_samples_of_the_box(arm, u):
+    """|a_true − a| ≤ the bound for every sampled plant (corners and interior) at random
+    states and torques; and the bound is tight enough to matter: at least a tenth of it is
+    reached somewhere."""
+    rng = np.random.default_rng(3)
+    P = param_vector(arm, PAPER_HIGH, 1e-3, GuardParams(param_uncertainty=u))
+    plants = [p.model_vector() for p in _plants(arm, u, rng, 40)]
+    worst_ratio = 0.0
+    for _ in range(120):
+        x = (rng.uniform(-2, 2), rng.uniform(-math.pi, math.pi), rng.uniform(-3, 3), rng.uniform(-3, 3))
+        t = rng.uniform(-3, 3, 2)
+        a = np.array(forward(P, *x, *t))
+        e = np.array(model_deviation(P, *x, *a))
+        for m in plants:
+            d = np.abs(np.array(forward(m, *x, *t)) - a)
+            assert np.all(d <= e * (1 + 1e-9) + 1e-12), (x, t, d, e)
+            worst_ratio = max(worst_ratio, float(np.max(d / np.maximum(e, 1e-300))))
+    assert worst_ratio > 0.5
+
+
+def test_first_order_alone_is_exceeded_so_the_pad_is_needed():
+    """Without the second-order pad (P_DEVPAD = 1) some plant of a ±30 % box deviates more
+    than the first-order bound: the dense-sampling test above can fail."""
+    rng = np.random.default_rng(4)
+    P = param_vector(PAPER_ARM, PAPER_HIGH, 1e-3, GuardParams(param_uncertainty=0.3))
+    P[L.P_DEVPAD] = 1.0
+    plants = [p.model_vector() for p in _plants(PAPER_ARM, 0.3, rng, 0)]
+    exceeded = False
+    for _ in range(60):
+        x = (rng.uniform(-2, 2), rng.uniform(-math.pi, math.pi), rng.uniform(-3, 3), rng.uniform(-3, 3))
+        t = rng.uniform(-3, 3, 2)
+        a = np.array(forward(P, *x, *t))
+        e = np.array(model_deviation(P, *x, *a))
+        exceeded |= any(np.any(np.abs(np.array(forward(m, *x, *t)) - a) > e) for m in plants)
+    assert exceeded
+
+
+def test_param_box_and_validation():
+    lo, hi = param_box(PAPER_ARM, GuardParams(param_uncertainty=0.1, m1_max=5.0, l1_min=0.15))
+    assert lo.m1 == pytest.approx(0.9 * PAPER_ARM.m1) and hi.m1 == 5.0
+    assert hi.I2 == pytest.approx(1.1 * PAPER_ARM.I2)
+    assert lo.l1 == 0.15 and hi.l1 == PAPER_ARM.l1, "lengths exact unless bounded"
+    with pytest.raises(ValueError, match="m1"):
+        param_box(PAPER_ARM, GuardParams(m1_min=5.0))
+    for bad in ({"param_uncertainty": -0.1}, {"param_uncertainty": 0.6}, {"noise_q": math.nan},
+                {"noise_dq": -1.0}, {"m2_min": 0.0}, {"lc1_min": 0.2, "lc1_max": 0.1}):
+        with pytest.raises(ValueError, match=next(iter(bad)).split("_m")[0]):
+            GuardParams(**bad)
+
+
+def test_nothing_declared_leaves_the_exact_guard():
+    P = param_vector(PAPER_ARM, PAPER_HIGH, 1e-3)
+    robust_fields = range(L.P_ROBUST, L.P_SIZE)
+    assert all(P[i] == 0.0 for i in robust_fields)
+    assert not GuardParams().robust and GuardParams(noise_dq=1e-3).robust
+    x = (0.3, -0.2, 1.0, -0.5)
+    from guard.dynamics import zoh_step
+    assert worst_step(P, *x, 0.5, -0.2, True) == zoh_step(P, *x, 0.5, -0.2, 1e-3, int(P[L.P_NSUB]))
+
+
+def test_worst_case_pushes_toward_the_limit_each_joint_moves_to():
+    P = param_vector(PAPER_ARM, PAPER_HIGH, 1e-3, GuardParams(param_uncertainty=0.1, noise_q=1e-4,
+                                                              noise_dq=1e-3))
+    from guard.dynamics import zoh_step
+    x = (0.3, -0.2, 1.0, -0.5)
+    nom = zoh_step(P, *x, 0.5, -0.2, 1e-3, int(P[L.P_NSUB]))
+    w = worst_step(P, *x, 0.5, -0.2, False)
+    assert w[2] > nom[2] and w[3] < nom[3]
+    assert toward(P, 2.0, 0.0, 0) == 1.0 and toward(P, -2.0, 0.0, 0) == -1.0
+    assert toward(P, 2.0, -1.0, 0) == -1.0
+    s = noise_shift(P, *x, 2.0)
+    assert s == pytest.approx((0.3 + 2e-4, -0.2 - 2e-4, 1.0 + 2e-3, -0.5 - 2e-3))
+
+
+CASES = [("paper-high", PAPER_ARM, PAPER_HIGH), ("paper-low", PAPER_ARM, PAPER_LOW),
+         ("vertical", VERTICAL, VERTICAL_LIM)]
+
+
+def _reference(name, lim):
+    if name.startswith("paper"):
+        return make_reference("paper")
+    # a sine that runs through both limits of each joint
+    c = [(lo + hi) / 2 for lo, hi in zip(lim.q_min, lim.q_max)]
+    h = [(hi - lo) / 2 * 1.3 for lo, hi in zip(lim.q_min, lim.q_max)]
+    return make_reference("sine", offset=c, amplitude=h, freq=[0.15, 0.15], phase=[0.0, 1.0])
+
+
+@pytest.mark.parametrize("name,arm,lim", CASES, ids=[c[0] for c in CASES])
+@pytest.mark.parametrize("dt", [1e-3, 5e-3, 2e-2])
+@pytest.mark.parametrize("declared", ["params", "noise", "both"])
+def test_true_state_stays_inside(name, arm, lim, dt, declared):
+    """The plant a corner of the box (heavier link 1, lighter link 2: the inertia matrix's
+    shape changes), the guard told ±10 % and/or the noise bounds, uniform noise under
+    Gauss–Seidel and worst-case noise under Jacobi (guard of unknown ordering): the true
+    state never passes a limit."""
+    u = 0.1 if declared != "noise" else 0.0
+    nq, nv = (1e-4, 1e-3) if declared != "params" else (0.0, 0.0)
+    plant_arm = arm
+    if u:
+        plant_arm = replace(arm, m1=arm.m1 * 1.1, I1=arm.I1 * 1.1, lc1=arm.lc1 * 1.1,
+                            m2=arm.m2 * 0.9, I2=arm.I2 * 0.9, lc2=arm.lc2 * 0.9)
+    ref = _reference(name, lim)
+    q0, dq0, _ = ref(0.0)
+    for master, kind in (("gauss-seidel", "uniform"), ("jacobi", "worst")):
+        g = IntervalGuard(arm, lim, dt, GuardParams(param_uncertainty=u, noise_q=nq, noise_dq=nv))
+        tr = simulate(g, Plant(plant_arm, lim, q0, dq0), ref, dt, 3.0, seed=1,
+                      delay_steps=1 if master == "jacobi" else 0, noise=Noise(kind, nq, nv))
+        m = tr.metrics()
+        assert m.max_violation_rad == 0.0, (master, kind, m.max_violation_rad, m.fallbacks)
+        assert np.all(np.abs(tr.tau[:-1]) <= np.array(lim.tau_max) + 1e-12)
+
+
+@pytest.mark.parametrize("beyond", [1e-3, 1e-2, 0.1])
+@pytest.mark.parametrize("speed", [0.0, 1.0])
+def test_recovery_brings_the_arm_back_and_certified(beyond, speed):
+    """Started beyond joint 1's upper limit (at rest, or moving further out at 1 rad/s), the
+    guard answers mode 4 with torques within the limits, the arm is back inside within
+    0.5 s and certified (mode 0 or 1) from then on, except for braking fallbacks."""
+    lim = PAPER_HIGH
+    dt = 1e-3
+    q0 = (lim.q_max[0] + beyond, 0.5)
+    g = IntervalGuard(PAPER_ARM, lim, dt, GuardParams(delay_steps=0))
+    ref = make_reference("ramp", q0=[1.0, 0.5], rate=[0.0, 0.0], t_hold=1.0)
+    tr = simulate(g, Plant(PAPER_ARM, lim, q0, (speed, 0.0)), ref, dt, 1.0)
+    assert tr.mode[0] == Mode.RECOVERING
+    assert np.all(np.abs(tr.tau[:-1]) <= np.array(lim.tau_max) + 1e-12)
+    inside = np.where(tr.q[:, 0] <= lim.q_max[0])[0]
+    assert inside.size and tr.t[inside[0]] < 0.5
+    back = inside[0]
+    assert np.all(tr.q[back:, 0] <= lim.q_max[0]), "stays inside once back"
+    after = tr.mode[back:-1]
+    assert np.all(after != Mode.RECOVERING) and np.all(after != Mode.BAD_INPUT)
+    assert np.mean(after <= 1) > 0.99
