@@ -31,7 +31,7 @@ from .robust import (DEVIATION_PAD, buffer_push, model_deviation, noise_deviatio
                      worst_step)
 
 __all__ = ["pick_accel", "limit_weights", "backup_accel", "backup_torque", "holds", "settled",
-           "rest_deviation", "rollout", "recovery_torque",
+           "rest_deviation", "rollout", "recovery_torque", "recovery_margin", "recovered",
            "step_inside", "emergency_torque", "plan_excursion", "fallback_torque"]
 
 
@@ -423,7 +423,7 @@ def recovery_torque(P, q1, q2, v1, v2):
     nearest that wish, weighted against pushing any joint toward the limit it moves to
     (:func:`pick_accel`): within the torque limits by construction.
     """
-    if (P[P_QMIN1] <= q1 <= P[P_QMAX1]) and (P[P_QMIN2] <= q2 <= P[P_QMAX2]):
+    if recovered(P, q1, q2):
         # only too fast: β brakes as hard as the coupled limits allow
         return backup_torque(P, q1, q2, v1, v2)
     tgt = _braking_target(P, q1, q2, v1, v2)
@@ -431,12 +431,14 @@ def recovery_torque(P, q1, q2, v1, v2):
     for i in range(2):
         q = q1 if i == 0 else q2
         v = v1 if i == 0 else v2
-        r_in = P[P_MHARD] + P[P_MSTOP] + P[P_BUF[i]] + 2.0 * P[P_NQ]
+        # aim twice as deep as recovery ends (:func:`recovery_margin`), so that the
+        # critically damped approach crosses that line at a finite time
+        r_in = 2.0 * recovery_margin(P, i)
         lo = P[P_QMIN[i]] + r_in
         hi = P[P_QMAX[i]] - r_in
         if lo > hi:
             lo = hi = 0.5 * (P[P_QMIN[i]] + P[P_QMAX[i]])
-        if P[P_QMIN[i]] <= q <= P[P_QMAX[i]]:
+        if lo - r_in / 2.0 <= q <= hi + r_in / 2.0:
             want[i] = tgt[i]
         else:
             qt = min(max(q, lo), hi)
@@ -446,3 +448,20 @@ def recovery_torque(P, q1, q2, v1, v2):
     wlo, whi = limit_weights(P, q1, q2, v1, v2, s1, s2)
     a1, a2 = _realizable(P, q1, q2, v1, v2, want, want, wlo, whi, np.zeros(2))
     return _torque_of(P, q1, q2, v1, v2, a1, a2)
+
+
+@njit(cache=True, inline="always")
+def recovery_margin(P, i):
+    """How far inside joint ``i``'s limits [rad] a recovery ends: past the plan's grid margin,
+    its rest travel, the stop margin, the buffer and the noise, so that the plan from a state
+    at rest there can be certified."""
+    return (P[P_MGRID] + 8.0 * P[P_VREST] * P[P_DT] + P[P_MSTOP] + P[P_BUF[i]]
+            + 3.0 * P[P_NQ] + 1e-6)
+
+
+@njit(cache=True)
+def recovered(P, q1, q2):
+    """Are both joints at least :func:`recovery_margin` inside their limits?"""
+    r1 = recovery_margin(P, 0)
+    r2 = recovery_margin(P, 1)
+    return (P[P_QMIN1] + r1 <= q1 <= P[P_QMAX1] - r1) and (P[P_QMIN2] + r2 <= q2 <= P[P_QMAX2] - r2)

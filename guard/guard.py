@@ -12,7 +12,7 @@ import numpy as np
 from . import layout as L
 from .dynamics import forward, posture_grid, zoh_step
 from .params import ArmParams, GuardParams, Limits
-from .backup import backup_torque, recovery_torque
+from .backup import backup_torque, recovered, recovery_torque
 from .robust import fill_robust, model_deviation
 from .search import computed_torque, guard_step
 
@@ -270,6 +270,7 @@ class IntervalGuard:
         self._last2 = (0.0, 0.0)
         self._x_prev = None
         self.timing = 1 if self.params.delay_steps < 0 else 0
+        self._recovering = False
         self._r = np.zeros(L.R_SIZE)
 
     def warmup(self) -> None:
@@ -320,6 +321,9 @@ class IntervalGuard:
         if kind == "bad":
             t1, t2 = self._safe_output((q1, q2), (v1, v2))
             return t1, t2, int(Mode.BAD_INPUT), 0, t1, t2, float("nan"), why
+        if kind == "ok" and self._recovering and not recovered(self.P, q1, q2):
+            kind, why = "recover", "recovering: not yet back inside the recovery margin"
+        self._recovering = kind == "recover"
         if kind == "recover":
             t0 = time.perf_counter_ns()
             t1, t2 = recovery_torque(self.P, q1, q2, v1, v2)
@@ -352,7 +356,7 @@ class IntervalGuard:
         return {"pending": [list(p) for p in self._pending], "last": list(self._last),
                 "last2": list(self._last2),
                 "x_prev": None if self._x_prev is None else list(self._x_prev),
-                "timing": int(self.timing)}
+                "timing": int(self.timing), "recovering": bool(self._recovering)}
 
     def restore(self, mem: dict) -> None:
         """Inverse of :meth:`memory`; ``ValueError`` names what is malformed."""
@@ -363,7 +367,7 @@ class IntervalGuard:
             return tuple(float(x) for x in v)
         if not isinstance(mem, dict):
             raise ValueError(f"guard memory: expected a mapping, got {type(mem).__name__}")
-        unknown = set(mem) - {"pending", "last", "last2", "x_prev", "timing"}
+        unknown = set(mem) - {"pending", "last", "last2", "x_prev", "timing", "recovering"}
         if unknown:
             raise ValueError(f"guard memory: unknown field(s) {sorted(unknown)}")
         pending = mem.get("pending", [])
@@ -379,8 +383,11 @@ class IntervalGuard:
         last2 = floats(mem.get("last2", (0.0, 0.0)), 2, "last2")
         xp = mem.get("x_prev")
         x_prev = None if xp is None else floats(xp, 4, "x_prev")
+        rec = mem.get("recovering", False)
+        if not isinstance(rec, bool):
+            raise ValueError(f"guard memory: recovering must be true or false, got {rec!r}")
         self._pending, self._last, self._last2 = new_pending, last, last2
-        self._x_prev, self.timing = x_prev, int(timing)
+        self._x_prev, self.timing, self._recovering = x_prev, int(timing), rec
 
     def _remember(self, q1, q2, v1, v2, t1, t2) -> None:
         self._last2 = self._last
