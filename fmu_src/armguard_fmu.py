@@ -41,9 +41,10 @@ class ArmGuard(ArmguardSlave):
             self.declare("real", name, 0.0, unit, desc, "input")
         self.declare("real", "tau1", 0.0, "N.m", "torque to hold on joint 1 over the next step", "output")
         self.declare("real", "tau2", 0.0, "N.m", "torque to hold on joint 2 over the next step", "output")
-        self.declare("int", "mode", 0, None, "0 nominal passed, 1 rescheduled, 2 fallback, 3 bad input", "output")
+        self.declare("int", "mode", 0, None, "0 nominal passed, 1 rescheduled, 2 fallback, 3 bad input, 4 recovering", "output")
         self.declare("int", "boxes", 0, None, "boxes and points certified this step", "output")
         self._guard = None
+        self._last_mode = 0
         self._r = None
 
     def initialized(self) -> bool:
@@ -106,6 +107,10 @@ class ArmGuard(ArmguardSlave):
             self.tau1, self.tau2, self.mode, self.boxes = t1, t2, mode, boxes
             if mode == 3:
                 self.warn(f"ArmGuard at t={current_time:.6g}: bad input: {note}; safe output (mode 3)")
+            elif mode == 4 and self._last_mode != 4:
+                # once per recovery, not every step of it
+                self.warn(f"ArmGuard at t={current_time:.6g}: {note}; recovering (mode 4)")
+            self._last_mode = mode
         except Exception as e:  # noqa: BLE001 - never let an exception reach the host
             self._set_safe(f"internal error {type(e).__name__}: {e}")
         return True

@@ -9,10 +9,10 @@ from xml.etree.ElementTree import Element, SubElement
 from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Integer, Real, String
 from pythonfmu.enums import Fmi2Status
 
-UNITS = ("rad", "rad/s", "rad/s2", "N.m", "kg", "m", "kg.m2", "s", "m/s2", "1/s", "1/s2")
+UNITS = ("rad", "rad/s", "rad/s2", "N.m", "kg", "m", "kg.m2", "s", "m/s2", "1/s", "1/s2", "1")
 _SI = {"rad": {}, "rad/s": {"s": -1}, "rad/s2": {"s": -2}, "N.m": {"kg": 1, "m": 2, "s": -2},
        "kg": {"kg": 1}, "m": {"m": 1}, "kg.m2": {"kg": 1, "m": 2}, "s": {"s": 1},
-       "m/s2": {"m": 1, "s": -2}, "1/s": {"s": -1}, "1/s2": {"s": -2}}
+       "m/s2": {"m": 1, "s": -2}, "1/s": {"s": -1}, "1/s2": {"s": -2}, "1": {}}
 
 
 def _cache_root() -> str:

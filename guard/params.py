@@ -173,7 +173,7 @@ class GuardParams:
     refine_iters: int = _f(12, None, "bisection steps refining the chosen velocity")
     # Declared uncertainty (docs/design.md §11): the certificate then covers every plant in
     # the parameter box and every true state within the noise bounds of the measured one.
-    param_uncertainty: float = _f(0.0, None, "relative bound on m1, m2, lc1, lc2, I1, I2 "
+    param_uncertainty: float = _f(0.0, "1", "relative bound on m1, m2, lc1, lc2, I1, I2 "
                                   "(0.1: every true value within +-10 % of the model's)")
     noise_q: float = _f(0.0, "rad", "bound on the position measurement error |q_meas - q|")
     noise_dq: float = _f(0.0, "rad/s", "bound on the speed measurement error |dq_meas - dq|")
