@@ -154,6 +154,16 @@ class GuardParams:
         ``"paper"`` (eq 30: closest next position to the reference).
     refine_iters : int
         Bisection steps refining the chosen velocity toward the target after the search.
+    param_uncertainty : float
+        Relative bound [-] on the true m1, m2, lc1, lc2, I1, I2 (0.1: each within ±10 % of
+        the model's); the certificate then covers every plant of the box
+        (docs/design.md §11).
+    noise_q, noise_dq : float
+        Bounds on the measurement error of positions [rad] and speeds [rad/s].
+    m1_min, m1_max, m2_min, m2_max, l1_min, l1_max, l2_min, l2_max, lc1_min, lc1_max, \
+    lc2_min, lc2_max, I1_min, I1_max, I2_min, I2_max : float or None
+        Absolute bounds on one parameter [kg, m, kg·m²], replacing the relative one at that
+        end; the lengths l1, l2 are exact unless bounded.
     """
 
     kp: float = _f(400.0, "1/s2", "proportional gain of the computed-torque law")

@@ -115,9 +115,9 @@ def fill_robust(P: np.ndarray, arm: ArmParams, params: GuardParams) -> None:
 
 
 def _rest_deviation(P, q1, q2):
-    m = model_deviation(P, q1, q2, 0.0, 0.0, 0.0, 0.0)
-    n = noise_deviation(P, q1, q2, 0.0, 0.0)
-    return m[0] + n[0], m[1] + n[1]
+    m1, m2 = model_deviation(P, q1, q2, 0.0, 0.0, 0.0, 0.0)
+    n1, n2 = noise_deviation(P, q1, q2, 0.0, 0.0)
+    return m1 + n1, m2 + n2
 
 
 @njit(cache=True, inline="always")

@@ -217,18 +217,21 @@ def _guard(fmu_dir, name="g", log=None, **pars):
     return g
 
 
-@pytest.mark.parametrize("inputs,why", [
-    ({"q1": math.nan}, "non-finite"), ({"dq2": math.inf}, "non-finite"), ({"q2": -math.inf}, "non-finite"),
-    ({"q1": 2.5}, "q1="), ({"q2": -2.6}, "q2="), ({"dq1": 3.5}, "dq1="), ({"q1_ref": math.nan}, "non-finite"),
+@pytest.mark.parametrize("inputs,why,mode", [
+    ({"q1": math.nan}, "non-finite", 3), ({"dq2": math.inf}, "non-finite", 3),
+    ({"q2": -math.inf}, "non-finite", 3), ({"q1_ref": math.nan}, "non-finite", 3),
+    ({"q1": 3.5}, "q1=", 3), ({"dq1": 10.0}, "dq1=", 3),
+    # beyond a limit or v_max but physically possible: recovery (docs/design.md §11)
+    ({"q1": 2.5}, "q1=", 4), ({"q2": -2.6}, "q2=", 4), ({"dq1": 3.5}, "dq1=", 4),
 ])
-def test_bad_inputs_log_a_warning_and_give_mode_3(fmu_dir, inputs, why):
+def test_bad_inputs_log_a_warning_and_give_mode_3(fmu_dir, inputs, why, mode):
     log = []
     g = _guard(fmu_dir, log=log)
     try:
         g.set(**inputs)
         g.fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=1e-3)
         tau1, tau2 = g.get("tau1", "tau2")
-        assert g.get("mode")[0] == 3
+        assert g.get("mode")[0] == mode
         assert math.isfinite(tau1) and math.isfinite(tau2) and abs(tau1) <= 2.5 and abs(tau2) <= 1.0
         assert any(st == 1 and why in msg for st, _, msg in log), log
         g.set(q1=0.0, q2=0.0, dq1=0.0, dq2=0.0, q1_ref=0.0)      # recovers on good input
