@@ -370,6 +370,18 @@ class _Page:
         self.md += [_table_md(rows, extra), ""]
         self.h.append(_table_html(rows, extra))
 
+    def grid(self, rows: list[dict]) -> None:
+        """A plain table of already formatted cells, the keys of the first row as header."""
+        if not rows:
+            return
+        head = list(rows[0])
+        self.md += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head),
+                    *["| " + " | ".join(str(r[k]) for k in head) + " |" for r in rows], ""]
+        cells = "".join(f"<th>{html.escape(k)}</th>" for k in head)
+        body = "".join("<tr>" + "".join(f"<td>{html.escape(str(r[k]))}</td>" for k in head)
+                       + "</tr>" for r in rows)
+        self.h.append(f"<table><tr>{cells}</tr>{body}</table>")
+
     def bullets(self, lines) -> None:
         self.md += [f"- {line}" for line in lines] + [""]
         self.h += ["<ul>", *[f"<li>{_inline(line)}</li>" for line in lines], "</ul>"]
@@ -465,6 +477,33 @@ def _section_tables(page: _Page, recs) -> None:
         page.table(sorted(wrows, key=lambda r: (r["scenario"], float(r["variant"][2:]))))
 
 
+def _section_robust(page: _Page, robust: dict | None) -> None:
+    """``robust.json`` (``benchmarks/robust.py``): what each declaration costs on the paper
+    scenarios at 1 ms, and the safety runs at every δt (docs/design.md §11)."""
+    if not robust:
+        return
+    rows = robust["rows"]
+    page.heading(2, "Declared uncertainty (robust guard, paper scenarios)")
+    page.para(f"Written by `benchmarks/robust.py` at commit {robust['commit']}: the plant a "
+              "corner of the ±10 % box when parameters are declared, noise |n_q| ≤ 1e-4 rad, "
+              "|n_dq| ≤ 1e-3 rad/s when noise is (uniform under Gauss–Seidel, worst-case under "
+              f"Jacobi). {robust['runs']} runs: {robust['violations']} with a violation of the "
+              f"true state, {robust['fallback_steps']} uncertified (mode 2) steps.")
+    cost = [r for r in rows if r["dt"] == 0.001 and r["master"] == "gauss-seidel"]
+    page.heading(3, "What each declaration costs at δt = 1 ms (Gauss–Seidel)")
+    page.grid([{"scenario": r["scenario"], "declared": r["declared"],
+                 "max viol [rad]": f"{r['max_violation_rad']:.1e}",
+                 "excess RMS [rad]": f"{r['excess_rms_rad']:.2e}", "mode 2": r["fallbacks"],
+                 "p50 [µs]": f"{r['step_us_p50']:.0f}", "p99 [µs]": f"{r['step_us_p99']:.0f}"}
+                for r in cost])
+    page.heading(3, "Safety at every control period")
+    page.grid([{"scenario": r["scenario"], "δt [ms]": f"{r['dt'] * 1e3:g}",
+                 "declared": r["declared"], "master": r["master"], "noise": r["noise"],
+                 "max viol [rad]": f"{r['max_violation_rad']:.1e}",
+                 "min clearance [rad]": f"{r['min_clearance_rad']:.1e}", "mode 2": r["fallbacks"]}
+                for r in rows if not (r["dt"] == 0.001 and r["master"] == "gauss-seidel")])
+
+
 def build_report(out: Path = Path("reports"), valid_zone: bool = True) -> list[Path]:
     """Write ``index.html`` and ``README.md`` (and the figures) into ``out``."""
     out = Path(out)
@@ -485,6 +524,7 @@ def build_report(out: Path = Path("reports"), valid_zone: bool = True) -> list[P
         page.para("Written by `benchmarks/safety.py`. A violation here would be a bug to fix, "
                   "not a number to report: the guard is meant to have none.")
         page.bullets([_safety_line(e) for e in safety])
+    _section_robust(page, _read_json(out / "robust.json", None))
     _section_tables(page, recs)
     if vz_counts:
         page.heading(2, "Valid zone: certificate vs sampling")

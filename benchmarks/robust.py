@@ -37,7 +37,7 @@ def one(task):
     from bench.scenarios import get_scenario
     from guard import GuardParams, IntervalGuard
     from guard.sim import Noise, Plant, simulate
-    name, dt, declared, master = task
+    name, dt, declared, master, t_end = task
     u, nq, nv = DECLARED[declared]
     sc = get_scenario(name, dt)
     g = IntervalGuard(sc.model, sc.limits, dt, GuardParams(param_uncertainty=u, noise_q=nq, noise_dq=nv))
@@ -45,7 +45,7 @@ def one(task):
     kind = "uniform" if master == "gauss-seidel" else "worst"
     t0 = time.perf_counter()
     tr = simulate(g, Plant(_corner(sc.arm, u), sc.limits, sc.q0, sc.dq0), sc.reference, dt,
-                  sc.t_end, seed=1, delay_steps=1 if master == "jacobi" else 0,
+                  t_end or sc.t_end, seed=1, delay_steps=1 if master == "jacobi" else 0,
                   noise=Noise(kind, nq, nv))
     m = tr.metrics()
     return {"scenario": name, "dt": dt, "declared": declared, "master": master, "noise": kind,
@@ -60,20 +60,31 @@ def main() -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--out", default=str(ROOT / "reports" / "robust.json"))
     p.add_argument("--jobs", type=int, default=2)
+    p.add_argument("--t-end", type=float, default=None, help="horizon [s] (default: the scenario's)")
+    p.add_argument("--dts", default="0.001,0.002,0.005,0.01,0.02", help="control periods [s]")
     args = p.parse_args()
-    tasks = [(n, 0.001, d, "gauss-seidel") for n in ("paper-high", "paper-low") for d in DECLARED]
-    tasks += [(n, dt, d, m) for n in ("paper-high", "paper-low")
-              for dt in (0.001, 0.002, 0.005, 0.01, 0.02) for d in ("params", "noise", "both")
-              for m in ("gauss-seidel", "jacobi") if not (dt == 0.001 and m == "gauss-seidel")]
-    from concurrent.futures import ProcessPoolExecutor
+    dts = [float(x) for x in args.dts.split(",")]
+    tasks = [(n, dts[0], d, "gauss-seidel", args.t_end) for n in ("paper-high", "paper-low")
+             for d in DECLARED]
+    tasks += [(n, dt, d, m, args.t_end) for n in ("paper-high", "paper-low") for dt in dts
+              for d in ("params", "noise", "both") for m in ("gauss-seidel", "jacobi")
+              if not (dt == dts[0] and m == "gauss-seidel")]
+    from concurrent.futures import ProcessPoolExecutor, as_completed
 
     from tqdm import tqdm
-    with ProcessPoolExecutor(args.jobs) as ex:
-        rows = list(tqdm(ex.map(one, tasks), total=len(tasks), desc="robust runs"))
+
     from benchmarks.safety import _commit
-    out = {"commit": _commit(), "rows": rows,
-           "violations": sum(r["max_violation_rad"] > 0 for r in rows),
-           "fallback_steps": sum(r["fallbacks"] for r in rows), "runs": len(rows)}
+    rows = []
+    out = {"commit": _commit(), "t_end_s": args.t_end, "rows": rows}
+    with ProcessPoolExecutor(args.jobs) as ex:
+        for f in tqdm(as_completed([ex.submit(one, t) for t in tasks]), total=len(tasks),
+                      desc="robust runs"):
+            rows.append(f.result())
+            # written as the runs finish, so that an interrupted run keeps what it measured
+            out.update(violations=sum(r["max_violation_rad"] > 0 for r in rows),
+                       fallback_steps=sum(r["fallbacks"] for r in rows), runs=len(rows))
+            Path(args.out).write_text(json.dumps(out, indent=1))
+    rows.sort(key=lambda r: (r["dt"], r["scenario"], r["declared"], r["master"]))
     Path(args.out).write_text(json.dumps(out, indent=1))
     for r in rows:
         print(f"{r['scenario']:10s} {r['dt'] * 1e3:4g} ms {r['declared']:6s} {r['master']:12s} "
