@@ -25,7 +25,7 @@ from numba import njit
 
 from .dynamics import bias, mass_matrix
 from .layout import (P_B, P_BUF, P_CBRAKE, P_DG1, P_DG2, P_DT, P_G1, P_G2, P_HSTEPS, P_KP, P_KV,
-                     P_MGRID, P_MHARD, P_MSTOP, P_NDQ, P_NQ, P_QMAX, P_QMAX1, P_QMAX2, P_QMIN, P_QMIN1, P_QMIN2, P_ROBUST, P_TMAX1,
+                     P_MGRID, P_MSTOP, P_NDQ, P_NQ, P_QMAX, P_QMAX1, P_QMAX2, P_QMIN, P_QMIN1, P_QMIN2, P_ROBUST, P_TMAX1,
                      P_TMAX2, P_VMAX1, P_VMAX2, P_VREST)
 from .robust import (DEVIATION_PAD, buffer_push, model_deviation, noise_deviation, target_noise,
                      worst_step)
