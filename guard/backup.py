@@ -27,11 +27,10 @@ from .dynamics import bias, mass_matrix
 from .layout import (P_B, P_BUF, P_CBRAKE, P_DG1, P_DG2, P_DT, P_G1, P_G2, P_HSTEPS, P_KP, P_KV,
                      P_MGRID, P_MSTOP, P_NDQ, P_NQ, P_QMAX, P_QMAX1, P_QMAX2, P_QMIN, P_QMIN1, P_QMIN2, P_ROBUST, P_TMAX1,
                      P_TMAX2, P_VMAX1, P_VMAX2, P_VREST)
-from .robust import (DEVIATION_PAD, buffer_push, model_deviation, noise_deviation, target_noise,
-                     worst_step)
+from .robust import DEVIATION_PAD, buffer_push, rest_deviation, target_noise, worst_step
 
 __all__ = ["pick_accel", "limit_weights", "backup_accel", "backup_torque", "holds", "settled",
-           "rest_deviation", "rollout", "recovery_torque", "recovery_margin", "recovered",
+           "rollout", "recovery_torque", "recovery_margin", "recovered",
            "step_inside", "emergency_torque", "plan_excursion", "fallback_torque"]
 
 
@@ -295,15 +294,6 @@ def holds(P, q1, q2, drift1=False, drift2=False):
             and P[P_QMIN2] + mg <= q2 <= P[P_QMAX2] - mg)
 
 
-@njit(cache=True, inline="always")
-def rest_deviation(P, q1, q2):
-    """The worst-case plant's disturbance at rest at ``q`` [rad/s²] (gravity error and the
-    braking policy's answer to the noise), padded as :func:`guard.robust.worst_step` pads it."""
-    e1, e2 = model_deviation(P, q1, q2, 0.0, 0.0, 0.0, 0.0)
-    n1, n2 = noise_deviation(P, q1, q2, 0.0, 0.0)
-    return (e1 + n1) * DEVIATION_PAD, (e2 + n2) * DEVIATION_PAD
-
-
 @njit(cache=True)
 def settled(P, q1, q2, v1, v2):
     """May the plan end here? Returns ``(settled, drift1, drift2)``.
@@ -321,6 +311,9 @@ def settled(P, q1, q2, v1, v2):
     if P[P_ROBUST] == 0.0 or (r1 and r2):
         return r1 and r2, False, False
     e1, e2 = rest_deviation(P, q1, q2)
+    # padded as the worst-case plant pads it
+    e1 = e1 * DEVIATION_PAD
+    e2 = e2 * DEVIATION_PAD
     k = 2.0 * P[P_DT] / P[P_CBRAKE]
     d1 = (not r1) and abs(v1) <= max(vr, k * e1) and buffer_push(P, q1, 0) == 0.0
     d2 = (not r2) and abs(v2) <= max(vr, k * e2) and buffer_push(P, q2, 1) == 0.0

@@ -30,7 +30,8 @@ from .layout import (P_B, P_BUF, P_CBRAKE, P_DEVPAD, P_DG1, P_DG2, P_DT, P_G1, P
 from .params import BOUND_NAMES, RELATIVE_NAMES, ArmParams, GuardParams
 
 __all__ = ["param_box", "fill_robust", "model_deviation", "noise_deviation", "toward",
-           "worst_step", "strict_shift", "buffer_push", "noise_shift", "target_noise", "KBUF", "DEVIATION_PAD"]
+           "worst_step", "strict_shift", "buffer_push", "noise_shift", "target_noise",
+           "rest_deviation", "KBUF", "DEVIATION_PAD"]
 
 #: Position feedback of the robust braking policy inside a buffer, κ_b δt: with the braking
 #: cap c = 1/4 the buffer's closed loop has the real roots 0.93 and 0.82, so its response to
@@ -109,12 +110,15 @@ def fill_robust(P: np.ndarray, arm: ArmParams, params: GuardParams) -> None:
     for i in range(2):
         # the largest disturbance at rest: the gravity error and the braking policy's answer
         # to the noise, over every posture
-        dr = max(_rest_deviation(P, q1, q2)[i]
+        dr = max(rest_deviation(P, q1, q2)[i]
                  for q1 in np.linspace(-math.pi, math.pi, 25) for q2 in np.linspace(-math.pi, math.pi, 25))
         P[P_BUF[i]] = _buffer_depth(dr, dt, P[P_CBRAKE], KBUF)
 
 
-def _rest_deviation(P, q1, q2):
+@njit(cache=True)
+def rest_deviation(P, q1, q2):
+    """The worst-case plant's push at rest at ``q`` [rad/s²], per joint: the gravity error
+    and the braking policy's answer to the noise (unpadded; :func:`worst_step` pads it)."""
     m1, m2 = model_deviation(P, q1, q2, 0.0, 0.0, 0.0, 0.0)
     n1, n2 = noise_deviation(P, q1, q2, 0.0, 0.0)
     return m1 + n1, m2 + n2

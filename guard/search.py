@@ -289,10 +289,10 @@ def accept(P, q1, q2, dq1, dq2, t1, t2, xj, bj, timing, strict=True):
     if P[P_ROLLOUT] == 0.0:
         return exact_check(P, q1, q2, dq1, dq2, t1, t2) == 1
     sl = P[P_MSLACK] if strict else 0.0
-    # With measurement noise (§11) the step starts from the worst true state; a new action's
-    # plan starts two errors further still, so the next step's re-planned backup (from a
-    # measurement that is one error off a true state the worst-case step bounds) is a
-    # milder case of it.
+    # With declared uncertainty (§11) the step starts from the worst true state; a new
+    # action's plan starts two measurement errors and STRICT_SHIFT one-step deviation bounds
+    # further still (strict_shift), so that the next step's re-planned backup (from a
+    # measurement one error off a true state the worst-case step bounds) is a milder case.
     ks = STRICT_SHIFT if strict else 0.0
     if timing != 2:
         x1, x2, x3, x4 = noise_shift(P, q1, q2, dq1, dq2, 1.0)
