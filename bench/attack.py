@@ -4,7 +4,10 @@ The search space is the unit cube of :mod:`bench.randomized` (arm, limits, torqu
 gravity, reference shape and timing, initial state, δt up to 20 ms, master ordering).
 First a seeded uniform round, then the cross-entropy method: fit a Gaussian (per axis) to
 the elite fraction of everything tried so far, sample a new population from it, repeat.
-The score of a scenario is the guard's smallest clearance to a limit over the run [rad]
+With declared uncertainty (``uncertainty``, ``noise``) six more axes place the true plant in
+the parameter box (:data:`bench.randomized.PLANT_DIMS`; 0 and 1 are its faces), the guard
+is told the box and the noise bounds, and the master adds the noise ("uniform" or
+"worst"). The score of a scenario is the guard's smallest clearance to a limit over the run [rad]
 (negative: a violation). The worst scenarios are written as a scenario file that
 ``armguard simulate --scenarios-file`` and ``armguard bench --scenarios-file`` replay.
 """
@@ -18,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .randomized import DIMS, DTS, entry_from_unit, write_entries
+from .randomized import DIMS, DTS, PLANT_DIMS, entry_from_unit, uncertain, write_entries
 
 __all__ = ["AttackResult", "Trial", "attack", "evaluate"]
 
@@ -86,14 +89,17 @@ class AttackResult:
 
 
 def evaluate(args) -> Trial:
-    """Run the interval guard (default parameters) on the scenario of one point."""
+    """Run the interval guard (default parameters, told any declared uncertainty) on the
+    scenario of one point."""
     import scipy.linalg  # noqa: F401 - loaded before numba (see fmu_src/armguard_fmu.py)
 
     from .runner import run
     from .scenarios import scenario_from_entry
 
-    x, t_end, masters, dts = args
-    entry = entry_from_unit(x, t_end=t_end, masters=masters, dts=dts)
+    x, t_end, masters, dts, u, noise = args
+    entry = entry_from_unit(x[:len(DIMS)], t_end=t_end, masters=masters, dts=dts)
+    if u > 0 or noise:
+        entry = uncertain(entry, x[len(DIMS):], u, noise)
     sc = scenario_from_entry("attack", entry)
     m = run(sc, "interval").metrics
     clearance = m.min_clearance_rad if m.max_violation_rad == 0 else -m.max_violation_rad
@@ -102,7 +108,8 @@ def evaluate(args) -> Trial:
 
 def attack(n_random: int = 64, rounds: int = 4, population: int = 32, elite: float = 0.2,
            seed: int = 0, t_end: float = 2.0, masters=("gauss-seidel", "jacobi"), dts=DTS,
-           jobs: int = 1, progress: bool = True) -> AttackResult:
+           jobs: int = 1, progress: bool = True, uncertainty: float = 0.0,
+           noise: dict | None = None) -> AttackResult:
     """Seeded random search then cross-entropy rounds; see the module docstring.
 
     Parameters
@@ -113,6 +120,8 @@ def attack(n_random: int = 64, rounds: int = 4, population: int = 32, elite: flo
     elite : float        fraction of all trials the next Gaussian is fitted to
     t_end : float        horizon of each scenario [s]
     jobs : int           worker processes
+    uncertainty : float  relative parameter box the true plant is searched in (0: exact)
+    noise : dict         ``{"kind", "q" [rad], "dq" [rad/s]}`` measurement noise, or None
     """
     for name, v in (("n_random", n_random), ("population", population)):
         if not isinstance(v, int) or v < 1:
@@ -121,6 +130,9 @@ def attack(n_random: int = 64, rounds: int = 4, population: int = 32, elite: flo
         raise ValueError(f"rounds must be an integer >= 0, got {rounds!r}")
     if not 0 < elite <= 1:
         raise ValueError(f"elite must be in (0, 1], got {elite!r}")
+    if not (math.isfinite(uncertainty) and 0 <= uncertainty < 1):
+        raise ValueError(f"uncertainty must be in [0, 1), got {uncertainty!r}")
+    dims = len(DIMS) + (len(PLANT_DIMS) if uncertainty > 0 or noise else 0)
     rng = np.random.default_rng(seed)
     t0 = time.perf_counter()
     trials: list[Trial] = []
@@ -135,20 +147,20 @@ def attack(n_random: int = 64, rounds: int = 4, population: int = 32, elite: flo
     ex = ProcessPoolExecutor(jobs) if jobs > 1 else None
     try:
         def run_batch(X):
-            args = [(x, t_end, tuple(masters), tuple(dts)) for x in X]
+            args = [(x, t_end, tuple(masters), tuple(dts), uncertainty, noise) for x in X]
             it = ex.map(evaluate, args) if ex else map(evaluate, args)
             for t in it:
                 trials.append(t)
                 bar and bar.update()
             best.append(min(t.clearance_rad for t in trials))
 
-        run_batch(rng.random((n_random, len(DIMS))))
+        run_batch(rng.random((n_random, dims)))
         for _ in range(rounds):
             n_el = max(2, int(math.ceil(elite * len(trials))))
             E = np.array([t.x for t in sorted(trials, key=lambda t: t.score)[:n_el]])
             mu = E.mean(axis=0)
             sd = np.maximum(E.std(axis=0), 0.02)
-            run_batch(np.clip(rng.normal(mu, sd, (population, len(DIMS))), 0.0, 1.0 - 1e-9))
+            run_batch(np.clip(rng.normal(mu, sd, (population, dims)), 0.0, 1.0 - 1e-9))
     finally:
         if ex:
             ex.shutdown()

@@ -25,6 +25,26 @@ def _positive_float(name):
     return conv
 
 
+def _bounded_float(name, lo, hi, what):
+    def conv(s):
+        try:
+            v = float(s)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be a number, got {s!r}") from None
+        if not (lo <= v < hi):
+            raise argparse.ArgumentTypeError(f"{name} must be {what}, got {s!r}")
+        return v
+    return conv
+
+
+def _fraction(name):
+    return _bounded_float(name, 0.0, 1.0, "in [0, 1)")
+
+
+def _nonneg_float(name):
+    return _bounded_float(name, 0.0, float("inf"), "a finite number >= 0")
+
+
 def _positive_int(name):
     def conv(s):
         try:
@@ -96,8 +116,12 @@ def cmd_bench(a) -> int:
 def cmd_attack(a) -> int:
     from .attack import attack
     masters = ("gauss-seidel", "jacobi") if a.master == "both" else (a.master,)
+    noise = None
+    if a.noise_q > 0 or a.noise_dq > 0:
+        noise = {"kind": a.noise_kind, "q": a.noise_q, "dq": a.noise_dq}
     res = attack(n_random=a.random, rounds=a.rounds, population=a.population, elite=a.elite,
-                 seed=a.seed, t_end=a.t_end, masters=masters, jobs=a.jobs)
+                 seed=a.seed, t_end=a.t_end, masters=masters, jobs=a.jobs,
+                 uncertainty=a.uncertainty, noise=noise)
     path = res.write(Path(a.out), a.keep)
     print(res.summary())
     print(f"wrote the {min(a.keep, len(res.trials))} worst scenarios to {path} "
@@ -205,6 +229,15 @@ def _add_attack(sub) -> None:
                    help="worker processes (default: the core count)")
     s.add_argument("--keep", type=_positive_int("--keep"), default=10,
                    help="how many of the worst scenarios to write (default 10)")
+    s.add_argument("--uncertainty", type=_fraction("--uncertainty"), default=0.0,
+                   help="search true plants within ±this of the model (m, lc, I); the guard "
+                        "is told so (default 0)")
+    s.add_argument("--noise-q", type=_nonneg_float("--noise-q"), default=0.0,
+                   help="measurement error bound [rad] the master adds and the guard is told")
+    s.add_argument("--noise-dq", type=_nonneg_float("--noise-dq"), default=0.0,
+                   help="measurement error bound [rad/s]")
+    s.add_argument("--noise-kind", choices=["uniform", "worst"], default="worst",
+                   help="how the master draws the noise (default worst)")
     s.add_argument("--out", default="reports/attack_scenarios.toml",
                    help="scenario file to write (default reports/attack_scenarios.toml)")
     s.set_defaults(func=cmd_attack)

@@ -3,7 +3,8 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["fig_joint_angles", "fig_velocities", "fig_path", "fig_paper", "save"]
+__all__ = ["fig_joint_angles", "fig_velocities", "fig_path", "fig_paper", "fig_certified_region",
+           "save"]
 
 
 def _plt():
@@ -84,3 +85,27 @@ def fig_paper(traces: dict, scenario, stem) -> list:
         save(fig, p)
         out.append(p)
     return out
+
+
+def fig_certified_region(regions: dict, title=""):
+    """The boundary of each :class:`bench.phase.CertifiedRegion` (``{panel title: region}``)
+    per declared uncertainty, on the phase plane of joint 1 (certified below each line)."""
+    plt = _plt()
+    fig, axes = plt.subplots(1, len(regions), figsize=(5.6 * len(regions), 4.6), squeeze=False)
+    for ax, (name, region) in zip(axes[0], regions.items()):
+        colors = plt.cm.viridis(np.linspace(0.0, 0.85, len(region.uncertainties)))
+        for k, (u, c) in enumerate(zip(region.uncertainties, colors)):
+            if region.certified[k].any() and not region.certified[k].all():
+                ax.contour(region.e, region.v, region.certified[k].astype(float), levels=[0.5],
+                           colors=[c], linewidths=1.8)
+            ax.plot([], [], color=c, lw=1.8,
+                    label=f"±{u * 100:g} %: {region.fraction()[k] * 100:.0f} % certified")
+        ax.set_xlabel("distance of joint 1 to its upper limit [rad]")
+        ax.set_ylabel("speed of joint 1 toward it [rad/s]")
+        ax.set_title(name, fontsize=9)
+        ax.legend(fontsize=8, loc="lower right")
+        ax.grid(alpha=0.3)
+    fig.suptitle(title or "Certified region of joint 1 (joint 2 at rest): it shrinks as the "
+                          "declared uncertainty grows", fontsize=10)
+    fig.tight_layout()
+    return fig

@@ -186,6 +186,21 @@ def _fig_valid_zone(figdir):
     return p, counts
 
 
+def _fig_certified_region(figdir):
+    """The robust guard's certified region on the paper arm vs the declared uncertainty."""
+    from guard.params import PAPER_ARM, PAPER_HIGH, PAPER_LOW
+
+    from .figures import fig_certified_region
+    from .phase import certified_region
+
+    us = (0.0, 0.05, 0.1, 0.15, 0.2)
+    regions = {f"paper arm, τ_max = {lim.tau_max} N·m": certified_region(
+        PAPER_ARM, lim, us, n_e=40, n_v=40, e_max=0.6) for lim in (PAPER_HIGH, PAPER_LOW)}
+    p = figdir / "certified_region.png"
+    save(fig_certified_region(regions), p)
+    return p, regions
+
+
 def _fig_tradeoff(figdir, recs):
     plt = _plt()
     rows = [r for r in recs if abs(r["dt"] - 1e-3) < 1e-12 and not r.get("variant")]
@@ -412,6 +427,14 @@ def _figures(out: Path, recs, valid_zone: bool):
         p, vz_counts = _fig_valid_zone(figdir)
         figs.append(("Valid zone", p, "Green: proven by the interval certificate. Red: accepted by "
                      "5-point sampling although the dense path needs more than τ_max."))
+        p, regions = _fig_certified_region(figdir)
+        share = "; ".join(f"{name}: " + ", ".join(
+            f"±{u * 100:g} % {f * 100:.0f} %" for u, f in zip(r.uncertainties, r.fraction()))
+            for name, r in regions.items())
+        figs.append(("Certified region vs declared uncertainty", p,
+                     "States of joint 1 (joint 2 at rest at 0.5 rad, δt = 1 ms) whose braking "
+                     "plan the robust guard certifies on its worst-case plant, for a declared "
+                     f"param_uncertainty of 0 to 20 %. Share of the grid certified: {share}."))
     figs.append(("Safety vs tracking", _fig_tradeoff(figdir, recs), ""))
     for title, p in (("Latency", _fig_latency(figdir, out)), ("δt sweep", _fig_dt(figdir, recs)),
                      ("QP weight sweep", _fig_weights(figdir, recs))):

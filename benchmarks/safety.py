@@ -68,7 +68,7 @@ def _store(out: Path, entry: dict) -> None:
     print(json.dumps(entry, indent=1))
 
 
-def main() -> int:
+def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--out", default=str(ROOT / "reports" / "safety.json"), help="summary file")
     sub = p.add_subparsers(dest="cmd", required=True)
@@ -78,11 +78,6 @@ def main() -> int:
     s.add_argument("--master", choices=["gauss-seidel", "jacobi", "both"], default="gauss-seidel")
     s.add_argument("--jobs", type=int, default=None, help="worker processes")
     s.add_argument("--dir", default=None, help="bench output folder (default /tmp/armguard_sweep_<seed>)")
-    s.add_argument("--uncertainty", type=float, default=0.0,
-                   help="true plants drawn within ±this of the model (m, lc, I), guard told so")
-    s.add_argument("--noise-q", type=float, default=0.0, help="measurement error bound [rad]")
-    s.add_argument("--noise-dq", type=float, default=0.0, help="measurement error bound [rad/s]")
-    s.add_argument("--noise-kind", choices=["uniform", "worst"], default="uniform")
     a = sub.add_parser("attack", help="run the long attack and summarize it")
     a.add_argument("--random", type=int, default=96)
     a.add_argument("--rounds", type=int, default=6)
@@ -91,10 +86,31 @@ def main() -> int:
     a.add_argument("--t-end", type=float, default=2.0)
     a.add_argument("--jobs", type=int, default=None)
     a.add_argument("--scenarios-out", default=str(ROOT / "reports" / "attack_scenarios.toml"))
+    for x, kind in ((s, "uniform"), (a, "worst")):
+        x.add_argument("--uncertainty", type=float, default=0.0,
+                       help="true plants within ±this of the model (m, lc, I), guard told so")
+        x.add_argument("--noise-q", type=float, default=0.0, help="measurement error bound [rad]")
+        x.add_argument("--noise-dq", type=float, default=0.0, help="measurement error bound [rad/s]")
+        x.add_argument("--noise-kind", choices=["uniform", "worst"], default=kind)
     m = sub.add_parser("summarize", help="summarize an existing bench --random folder")
     m.add_argument("dir")
     m.add_argument("--label", required=True)
-    args = p.parse_args()
+    return p
+
+
+def _declared(args) -> tuple[dict | None, str]:
+    """The noise table of the arguments (None without noise) and the label's suffix."""
+    noise = None
+    if args.noise_q > 0 or args.noise_dq > 0:
+        noise = {"kind": args.noise_kind, "q": args.noise_q, "dq": args.noise_dq}
+    label = f" --uncertainty {args.uncertainty:g}" if args.uncertainty > 0 else ""
+    if noise:
+        label += f" --noise {args.noise_kind} {args.noise_q:g} rad {args.noise_dq:g} rad/s"
+    return noise, label
+
+
+def main() -> int:
+    args = _parser().parse_args()
     out = Path(args.out)
     if args.cmd == "summarize":
         _store(out, summarize(Path(args.dir), args.label))
@@ -103,30 +119,26 @@ def main() -> int:
         from bench.scenarios import write_random_scenarios
         d = Path(args.dir or f"/tmp/armguard_sweep_{args.seed}")
         masters = ("gauss-seidel", "jacobi") if args.master == "both" else (args.master,)
-        noise = None
-        if args.noise_q > 0 or args.noise_dq > 0:
-            noise = {"kind": args.noise_kind, "q": args.noise_q, "dq": args.noise_dq}
+        noise, suffix = _declared(args)
         f = write_random_scenarios(d / "random_scenarios.toml", args.n, args.seed, masters,
                                    args.uncertainty, noise)
         t0 = time.perf_counter()
         run_bench(guards=["interval"], jobs=args.jobs, out=d, scenarios_file=str(f))
-        label = f"bench --random {args.n} --seed {args.seed} --master {args.master}"
-        if args.uncertainty > 0:
-            label += f" --uncertainty {args.uncertainty:g}"
-        if noise:
-            label += f" --noise {args.noise_kind} {args.noise_q:g} rad {args.noise_dq:g} rad/s"
+        label = f"bench --random {args.n} --seed {args.seed} --master {args.master}" + suffix
         _store(out, summarize(d, label, time.perf_counter() - t0))
     else:
         import os
 
         from bench.attack import attack
+        noise, suffix = _declared(args)
         res = attack(n_random=args.random, rounds=args.rounds, population=args.population,
-                     seed=args.seed, t_end=args.t_end, jobs=args.jobs or os.cpu_count() or 1)
+                     seed=args.seed, t_end=args.t_end, jobs=args.jobs or os.cpu_count() or 1,
+                     uncertainty=args.uncertainty, noise=noise)
         path = res.write(Path(args.scenarios_out))
         w = res.worst[0]
-        _store(out, {"kind": "attack",
-                     "label": f"attack --random {args.random} --rounds {args.rounds} "
-                              f"--population {args.population} --seed {args.seed}",
+        label = (f"attack --random {args.random} --rounds {args.rounds} "
+                 f"--population {args.population} --seed {args.seed}") + suffix
+        _store(out, {"kind": "attack", "label": label,
                      "tried": len(res.trials), "wall_s": res.wall_s,
                      "violations": sum(t.clearance_rad < 0 for t in res.trials),
                      "fallback_steps": sum(t.fallbacks for t in res.trials),

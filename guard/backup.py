@@ -27,7 +27,8 @@ from .dynamics import bias, mass_matrix
 from .layout import (P_B, P_BUF, P_CBRAKE, P_DG1, P_DG2, P_DT, P_G1, P_G2, P_HSTEPS, P_KP, P_KV,
                      P_MGRID, P_MSTOP, P_NDQ, P_NQ, P_QMAX, P_QMAX1, P_QMAX2, P_QMIN, P_QMIN1, P_QMIN2, P_ROBUST, P_TMAX1,
                      P_TMAX2, P_VMAX1, P_VMAX2, P_VREST)
-from .robust import DEVIATION_PAD, buffer_push, rest_deviation, target_noise, worst_step
+from .robust import (DEVIATION_PAD, ETA, buffer_push, model_deviation, rest_deviation,
+                     target_noise, worst_step)
 
 __all__ = ["pick_accel", "limit_weights", "backup_accel", "backup_torque", "holds", "settled",
            "rollout", "recovery_torque", "recovery_margin", "recovered",
@@ -295,15 +296,18 @@ def holds(P, q1, q2, drift1=False, drift2=False):
 
 
 @njit(cache=True)
-def settled(P, q1, q2, v1, v2):
-    """May the plan end here? Returns ``(settled, drift1, drift2)``.
+def settled(P, q1, q2, v1, v2, a1=0.0, a2=0.0):
+    """May the plan end here? Returns ``(settled, drift1, drift2)``; ``a`` [rad/s²] is β's
+    acceleration at the state (:func:`backup_accel`), needed only under declared uncertainty.
 
-    Every joint at rest (``|q̇_i| ≤ v_rest``) or, with declared uncertainty, *drifting*: no
-    faster than twice the worst-case plant's drift speed ``r_i δt / c`` under β, and outside
-    both its buffers, whose depth was sized for a joint entering at that speed
-    (docs/design.md §11). A drifting joint never comes to rest on the worst-case plant (a
-    velocity-only brake cannot hold against a persistent disturbance); the buffer's position
-    feedback catches it.
+    Every joint at rest (``|q̇_i| ≤ v_rest``) or, with declared uncertainty, *drifting*:
+    outside both its buffers, braked by β with an efficiency ``1 − ρ_i`` of at least
+    :data:`guard.robust.ETA` on the worst-case plant (``ρ_i``: the part of ``|a_i|`` the
+    deviation bound takes back), and no faster than twice the drift speed
+    ``r_i δt / (c η)`` that efficiency allows (``r_i`` the push at rest), for which the
+    buffers were sized (docs/design.md §11). A drifting joint never comes to rest on the
+    worst-case plant (a velocity-only brake cannot hold against a persistent disturbance);
+    the buffer's position feedback catches it.
     """
     vr = P[P_VREST]
     r1 = abs(v1) <= vr
@@ -311,13 +315,22 @@ def settled(P, q1, q2, v1, v2):
     if P[P_ROBUST] == 0.0 or (r1 and r2):
         return r1 and r2, False, False
     e1, e2 = rest_deviation(P, q1, q2)
-    # padded as the worst-case plant pads it
-    e1 = e1 * DEVIATION_PAD
-    e2 = e2 * DEVIATION_PAD
-    k = 2.0 * P[P_DT] / P[P_CBRAKE]
-    d1 = (not r1) and abs(v1) <= max(vr, k * e1) and buffer_push(P, q1, 0) == 0.0
-    d2 = (not r2) and abs(v2) <= max(vr, k * e2) and buffer_push(P, q2, 1) == 0.0
+    f1, f2 = model_deviation(P, q1, q2, v1, v2, a1, a2)
+    d1 = (not r1) and _drifting(P, q1, v1, a1, e1, f1, 0)
+    d2 = (not r2) and _drifting(P, q2, v2, a2, e2, f2, 1)
     return (r1 or d1) and (r2 or d2), d1, d2
+
+
+@njit(cache=True, inline="always")
+def _drifting(P, q, v, a, e0, ea, i):
+    """:func:`settled`'s test of one moving joint: push at rest ``e0``, deviation at β's
+    acceleration ``ea`` (both unpadded; padded here as the worst-case plant pads them)."""
+    if buffer_push(P, q, i) != 0.0:
+        return False
+    # β brakes (a opposes v), the deviation takes back at most ea − e0 of it
+    if a * v < 0.0 and (ea - e0) * DEVIATION_PAD > (1.0 - ETA) * abs(a):
+        return False
+    return abs(v) <= max(P[P_VREST], 2.0 * P[P_DT] * e0 * DEVIATION_PAD / (P[P_CBRAKE] * ETA))
 
 
 @njit(cache=True)
@@ -338,15 +351,16 @@ def rollout(P, q1, q2, v1, v2, lag, p1, p2, slack=0.0):
     hmax = int(P[P_HSTEPS])
     rest_prev = False
     for j in range(hmax):
-        rest, d1, d2 = settled(P, q1, q2, v1, v2)
+        a1, a2 = backup_accel(P, q1, q2, v1, v2)
+        rest, d1, d2 = settled(P, q1, q2, v1, v2, a1, a2)
         if rest and (lag == 0 or rest_prev) and holds(P, q1, q2, d1, d2):
             return True, j
         rest_prev = rest
         if lag == 0:
-            t1, t2 = backup_torque(P, q1, q2, v1, v2)
+            t1, t2 = _torque_of(P, q1, q2, v1, v2, a1, a2)
         else:
             t1, t2 = p1, p2
-            p1, p2 = backup_torque(P, q1, q2, v1, v2)
+            p1, p2 = _torque_of(P, q1, q2, v1, v2, a1, a2)
         z = worst_step(P, q1, q2, v1, v2, t1, t2, True)
         if not _inside(P, z, mg):
             return False, j + 1
@@ -377,13 +391,13 @@ def plan_excursion(P, q1, q2, v1, v2, t1, t2):
     plan "hold ``t`` for one step, then the braking policy", on the guard's model."""
     worst = -np.inf
     for j in range(int(P[P_HSTEPS])):
-        if j > 0:
-            t1, t2 = backup_torque(P, q1, q2, v1, v2)
         q1, q2, v1, v2, lo1, hi1, lo2, hi2 = worst_step(P, q1, q2, v1, v2, t1, t2, j > 0)
         worst = max(worst, hi1 - P[P_QMAX1], hi2 - P[P_QMAX2],
                     P[P_QMIN1] - lo1, P[P_QMIN2] - lo2)
-        if settled(P, q1, q2, v1, v2)[0]:
+        a1, a2 = backup_accel(P, q1, q2, v1, v2)
+        if settled(P, q1, q2, v1, v2, a1, a2)[0]:
             break
+        t1, t2 = _torque_of(P, q1, q2, v1, v2, a1, a2)
     return worst
 
 

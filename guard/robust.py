@@ -31,12 +31,19 @@ from .params import BOUND_NAMES, RELATIVE_NAMES, ArmParams, GuardParams
 
 __all__ = ["param_box", "fill_robust", "model_deviation", "noise_deviation", "toward",
            "worst_step", "strict_shift", "buffer_push", "noise_shift", "target_noise",
-           "rest_deviation", "KBUF", "DEVIATION_PAD"]
+           "rest_deviation", "KBUF", "DEVIATION_PAD", "ETA"]
 
 #: Position feedback of the robust braking policy inside a buffer, κ_b δt: with the braking
 #: cap c = 1/4 the buffer's closed loop has the real roots 0.93 and 0.82, so its response to
 #: a disturbance never overshoots (§11).
 KBUF = 0.05
+#: The least braking efficiency ``1 − ρ`` with which a plan may end drifting: ``ρ`` is the
+#: part of β's braking acceleration the worst-case plant's deviation takes back
+#: (:func:`guard.backup.settled`). A drifting joint's speed tends to ``r δt / (c (1 − ρ))``
+#: (``r`` the push at rest), so a plan may end when it is below twice ``r δt / (c η)`` and
+#: ``ρ ≤ 1 − η``; the buffers are sized for a joint entering at that speed, braked at ``η c``.
+#: Plans with less efficiency run on until they are at rest or fail (§11).
+ETA = 0.5
 #: The deviation is bounded at the start of each step and held over it; it changes little
 #: over one step, and this factor covers that change (measured, not proven: §11).
 DEVIATION_PAD = 1.1
@@ -67,9 +74,10 @@ def param_box(arm: ArmParams, params: GuardParams) -> tuple[ArmParams, ArmParams
 
 
 def _buffer_depth(dr: float, dt: float, c: float, kb: float) -> float:
-    """Deepest excursion [rad] into a buffer of the one-joint recurrence: the worst-case
-    drift speed ``2 dr δt / c`` entering it, the disturbance ``dr`` [rad/s²] pushing on, the
-    braking toward ``−κ_b y`` pushing back; ×1.25 (§11)."""
+    """Deepest excursion [rad] into a buffer of the one-joint recurrence: a joint entering
+    at the fastest speed a plan may end drifting with, ``2 dr δt / c`` (``c`` the braking
+    cap times the least braking efficiency :data:`ETA` such a plan allows), the disturbance
+    ``dr`` [rad/s²] pushing on, the braking toward ``−κ_b y`` pushing back; ×1.25 (§11)."""
     v = 2.0 * dr * dt / c
     y = deepest = 0.0
     for _ in range(200000):
@@ -112,7 +120,7 @@ def fill_robust(P: np.ndarray, arm: ArmParams, params: GuardParams) -> None:
         # to the noise, over every posture
         dr = max(rest_deviation(P, q1, q2)[i]
                  for q1 in np.linspace(-math.pi, math.pi, 25) for q2 in np.linspace(-math.pi, math.pi, 25))
-        P[P_BUF[i]] = _buffer_depth(dr, dt, P[P_CBRAKE], KBUF)
+        P[P_BUF[i]] = _buffer_depth(dr, dt, ETA * P[P_CBRAKE], KBUF)
 
 
 @njit(cache=True)

@@ -35,8 +35,9 @@ from .backup import (accel_scales, backup_torque, fallback_torque, limit_weights
 from .certificate import certify_state
 from .dynamics import bias, inverse, mass_matrix, solve2, zoh_step
 from .interval import add, scale
-from .robust import noise_shift, strict_shift, worst_step
+from .robust import DEVIATION_PAD, model_deviation, noise_shift, strict_shift, worst_step
 from .layout import (P_BUDGET, P_DT, P_EPS, P_KP, P_KV, P_LSITER, P_MGRID, P_MHARD, P_MSLACK,
+                     P_NDQ, P_ROBUST,
                      P_MSTOP, P_NQ, P_NSUB, P_OBJ, P_QMAX, P_QMAX1, P_QMAX2, P_QMIN, P_QMIN1, P_QMIN2,
                      P_REFINE, P_ROLLOUT, P_TMAX, P_TMAX1, P_TMAX2, P_VMAX, P_VMAX1, P_VMAX2,
                      R_DDQ1, R_DDQ2, R_DQ1, R_DQ2, R_Q1, R_Q2, R_QN1, R_QN2)
@@ -403,6 +404,17 @@ def target_velocity(P, s, tn1, tn2, qn1, qn2):
         ms = max(ms, P[P_MGRID] + 4.0 * P[P_MSLACK]) + 3.0 * P[P_NQ]
     wt1 = max(min(wt1, kap * (P[P_QMAX1] - ms - s.q1)), -kap * (s.q1 - P[P_QMIN1] - ms))
     wt2 = max(min(wt2, kap * (P[P_QMAX2] - ms - s.q2)), -kap * (s.q2 - P[P_QMIN2] - ms))
+    if P[P_ROBUST] != 0.0:
+        # The worst-case step starts one speed error faster and ends a deviation bound
+        # faster still, and must end within v_max less one more speed error (accept): a
+        # target beyond that is refused every step, and the line search then pays for what
+        # a cap gives at once. Twice the one-step deviation, for its change with the torque.
+        e1, e2 = model_deviation(P, s.q1, s.q2, s.dq1, s.dq2, (wt1 - s.dq1) * idt,
+                                 (wt2 - s.dq2) * idt)
+        vm1 = max(P[P_VMAX1] - 2.0 * P[P_NDQ] - 2.0 * DEVIATION_PAD * e1 * dt, 0.0)
+        vm2 = max(P[P_VMAX2] - 2.0 * P[P_NDQ] - 2.0 * DEVIATION_PAD * e2 * dt, 0.0)
+        wt1 = _clip(wt1, -vm1, vm1)
+        wt2 = _clip(wt2, -vm2, vm2)
     return wt1, wt2
 
 

@@ -5,6 +5,7 @@ from pathlib import Path
 import pytest
 
 from bench.attack import attack
+from bench.randomized import DIMS, PLANT_DIMS
 from bench.runner import run
 from bench.scenarios import load_scenarios
 
@@ -50,3 +51,23 @@ def test_pinned_regression_scenarios_stay_safe(name):
     m = run(sc, "interval").metrics
     assert m.max_violation_rad == 0.0 and m.violation_steps == 0
     assert m.fallbacks == 0
+
+
+def test_attack_searches_the_plant_inside_the_declared_box():
+    """With declared uncertainty six more axes place the true plant in the box; the guard is
+    told the box and the noise, and the master adds worst-case noise."""
+    noise = {"kind": "worst", "q": 1e-4, "dq": 1e-3}
+    res = attack(n_random=2, rounds=1, population=2, seed=7, t_end=0.5, jobs=1, progress=False,
+                 uncertainty=0.1, noise=noise)
+    assert len(res.trials) == 4
+    for t in res.trials:
+        assert len(t.x) == len(DIMS) + len(PLANT_DIMS)
+        e = t.entry
+        assert e["guard"] == {"param_uncertainty": 0.1, "noise_q": 1e-4, "noise_dq": 1e-3}
+        assert e["noise"] == noise
+        for j, k in enumerate(PLANT_DIMS):
+            lo, hi = sorted((e["arm"][k] * 0.9, e["arm"][k] * 1.1))
+            assert lo * (1 - 1e-8) <= e["plant"][k] <= hi * (1 + 1e-8)
+    assert res.worst[0].clearance_rad >= 0.0, res.summary()
+    with pytest.raises(ValueError, match="uncertainty"):
+        attack(uncertainty=1.0)

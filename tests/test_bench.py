@@ -235,6 +235,8 @@ def test_cli_version(capsys):
     (["bench", "--random", "0"], "--random"),
     (["demo", "--jobs", "x"], "--jobs"),
     (["attack", "--population", "0"], "--population"),
+    (["attack", "--uncertainty", "1.5"], "--uncertainty"),
+    (["attack", "--noise-q", "-1e-4"], "--noise-q"),
 ])
 def test_cli_rejects_bad_values_before_running(capsys, argv, msg):
     with pytest.raises(SystemExit) as e:

@@ -177,3 +177,50 @@ def test_recovery_brings_the_arm_back_and_certified(beyond, speed):
     after = tr.mode[certified[0]:-1]
     assert np.all(after != Mode.RECOVERING) and np.all(after != Mode.BAD_INPUT)
     assert np.mean(after <= Mode.RESCHEDULED) > 0.99
+
+
+# An arm whose ±10 % box changes link 2's inertia about joint 2 by ~30 % (I2 small against
+# m2 lc2²): the worst-case plant takes back up to ~75 % of β's braking (a randomized scenario
+# of the sweep, seed 101).
+HARD = ArmParams(m1=5.67814, m2=1.62986, l1=0.492403, l2=0.395639, lc1=0.205692, lc2=0.264718,
+                 I1=0.147217, I2=0.0143924, g=9.81)
+HARD_LIM = Limits((-2.23869, -1.09776), (2.31374, 1.47765), (1.12322, 4.57919), (69.0124, 9.39686))
+
+
+def test_target_speed_is_capped_where_the_worst_case_step_can_take_it():
+    """A far reference asks for more than v_max: the robust guard aims below what its
+    worst-case step allows and takes that target at once (one candidate), instead of a
+    search of hundreds of candidates refused at v_max every step."""
+    from guard import Reference, State
+    g = IntervalGuard(HARD, HARD_LIM, 1e-3, GuardParams(param_uncertainty=0.1))
+    cmd = g.step(State(np.array([1.44, 0.64]), np.array([-1.05, 0.0])),
+                 Reference(np.array([-1.3, -0.38]), np.zeros(2), np.zeros(2)))
+    assert cmd.mode in (Mode.NOMINAL, Mode.RESCHEDULED) and cmd.boxes <= 1
+    assert abs(-1.05 + 1e-3 * forward(g.P, 1.44, 0.64, -1.05, 0.0, *cmd.tau)[0]) < HARD_LIM.v_max[0]
+
+
+def test_a_drifting_plan_ends_only_where_the_braking_is_efficient():
+    """settled(): a moving joint may end a plan drifting only while the worst-case plant
+    leaves β at least ETA of its braking; the same state with a braking the deviation mostly
+    takes back is not settled. A plan from a fast state then ends within a few hundred steps
+    (it drifted 5,000 steps when the threshold assumed full braking)."""
+    from guard.backup import backup_accel, rollout, settled
+    from guard.robust import ETA
+    P = IntervalGuard(HARD, HARD_LIM, 1e-3, GuardParams(param_uncertainty=0.1)).P
+    x = (1.4276, 0.6624, 0.015, 0.128)
+    a = backup_accel(P, *x)
+    rho = (model_deviation(P, *x, *a)[1] - model_deviation(P, *x[:2], 0.0, 0.0, 0.0, 0.0)[1]) * 1.1 / abs(a[1])
+    assert rho > 1.0 - ETA
+    assert not settled(P, *x, *a)[2]
+    assert settled(P, *x, 0.0, 0.0)[2]        # the speed alone would pass
+    ok, steps = rollout(P, 1.4408718, 0.64140233, -0.91505919, -0.38220632, 0, 0.0, 0.0, 0.0)
+    assert ok and steps < 300
+
+
+def test_certified_region_shrinks_as_the_declared_uncertainty_grows():
+    from bench.phase import certified_region
+    r = certified_region(PAPER_ARM, PAPER_HIGH, (0.0, 0.05, 0.1), n_e=12, n_v=12)
+    f = r.fraction()
+    assert 0.0 < f[2] < f[1] < f[0] < 1.0
+    # every state certified under a wider box is certified under a narrower one
+    assert not (r.certified[2] & ~r.certified[0]).any()
