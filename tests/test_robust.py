@@ -7,7 +7,9 @@
 - closed loop on the plant: plants anywhere in ±10 % (corners included), bounded uniform
   and worst-case noise, both together, at 1, 5 and 20 ms under both master orderings: no
   violation of the *true* state;
-- recovery (mode 4) from 1e-3, 1e-2 and 0.1 rad beyond a limit, at rest and moving out.
+- recovery (mode 4) from 1e-3, 1e-2 and 0.1 rad beyond a limit, at rest and moving out;
+- the speed target's cap, plans that end drifting only where β still brakes, and the
+  certified region shrinking as the declared box grows.
 """
 import itertools
 import math
