@@ -42,8 +42,11 @@ KBUF = 0.05
 #: (:func:`guard.backup.settled`). A drifting joint's speed tends to ``r δt / (c (1 − ρ))``
 #: (``r`` the push at rest), so a plan may end when it is below twice ``r δt / (c η)`` and
 #: ``ρ ≤ 1 − η``; the buffers are sized for a joint entering at that speed, braked at ``η c``.
-#: Plans with less efficiency run on until they are at rest or fail (§11).
-ETA = 0.5
+#: Plans with less efficiency run on until they are at rest or fail (§11). The self term of
+#: ρ reaches ~0.6 on the paper arm and on randomized arms under a ±10 % box, so 1/2 left the
+#: paper arm with parameters and noise declared unable to end any plan (held still, 1.3 rad
+#: excess); 1/5 ends them, at buffers ~4× deeper.
+ETA = 0.2
 #: The deviation is bounded at the start of each step and held over it; it changes little
 #: over one step, and this factor covers that change (measured, not proven: §11).
 DEVIATION_PAD = 1.1
