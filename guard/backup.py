@@ -26,7 +26,7 @@ from numba import njit
 from .dynamics import bias, mass_matrix
 from .layout import (P_B, P_BUF, P_CBRAKE, P_DG1, P_DG2, P_DT, P_G1, P_G2, P_HSTEPS, P_KP, P_KV,
                      P_MGRID, P_MSTOP, P_NDQ, P_NQ, P_QMAX, P_QMAX1, P_QMAX2, P_QMIN, P_QMIN1, P_QMIN2, P_ROBUST, P_TMAX1,
-                     P_TMAX2, P_VMAX1, P_VMAX2, P_VREST)
+                     P_TMAX2, P_VDRIFT1, P_VDRIFT2, P_VMAX1, P_VMAX2, P_VREST)
 from .robust import (DEVIATION_PAD, ETA, buffer_push, model_deviation, rest_deviation,
                      target_noise, worst_step)
 
@@ -314,6 +314,8 @@ def settled(P, q1, q2, v1, v2, a1=0.0, a2=0.0):
     r2 = abs(v2) <= vr
     if P[P_ROBUST] == 0.0 or (r1 and r2):
         return r1 and r2, False, False
+    if (not r1 and abs(v1) > P[P_VDRIFT1]) or (not r2 and abs(v2) > P[P_VDRIFT2]):
+        return False, False, False
     e1, e2 = rest_deviation(P, q1, q2)
     f1, f2 = model_deviation(P, q1, q2, v1, v2, a1, a2)
     d1 = (not r1) and _drifting(P, q1, v1, a1, e1, f1, 0)

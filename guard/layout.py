@@ -68,6 +68,8 @@ PARAM_FIELDS = (
     ("KBUF", "position feedback of the robust braking policy inside a buffer, κ_b δt [-]"),
     ("BUF1", "depth of joint 1's buffer at each limit [rad]"),
     ("BUF2", "depth of joint 2's buffer at each limit [rad]"),
+    ("VDRIFT1", "fastest speed joint 1 may end a plan drifting with, over every posture [rad/s]"),
+    ("VDRIFT2", "fastest speed joint 2 may end a plan drifting with, over every posture [rad/s]"),
 )
 P_SIZE = len(PARAM_FIELDS)
 (P_A, P_B, P_D, P_G1, P_G2,
@@ -81,7 +83,7 @@ P_SIZE = len(PARAM_FIELDS)
  P_LSITER, P_ROLLOUT, P_MSLACK,
  P_ROBUST, P_DG1, P_DG2, P_GRAV, P_XM1, P_XM2, P_XL1, P_XLC1, P_XLC2,
  P_RM1, P_RM2, P_RL1, P_RLC1, P_RLC2, P_RI1, P_RI2, P_DEVPAD,
- P_NQ, P_NDQ, P_KBUF, P_BUF1, P_BUF2) = range(P_SIZE)
+ P_NQ, P_NDQ, P_KBUF, P_BUF1, P_BUF2, P_VDRIFT1, P_VDRIFT2) = range(P_SIZE)
 
 #: Per-joint fields as pairs, indexed by joint (0 or 1).
 P_QMIN = (P_QMIN1, P_QMIN2)
@@ -89,6 +91,7 @@ P_QMAX = (P_QMAX1, P_QMAX2)
 P_VMAX = (P_VMAX1, P_VMAX2)
 P_TMAX = (P_TMAX1, P_TMAX2)
 P_BUF = (P_BUF1, P_BUF2)
+P_VDRIFT = (P_VDRIFT1, P_VDRIFT2)
 
 #: ``(name, meaning)`` of each field of ``r``, the reference at time t.
 REF_FIELDS = (

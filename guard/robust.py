@@ -25,7 +25,7 @@ from numba import njit
 from .dynamics import forward, mass_matrix, zoh_step, zoh_step_d
 from .layout import (P_B, P_BUF, P_CBRAKE, P_DEVPAD, P_DG1, P_DG2, P_DT, P_G1, P_G2, P_GRAV,
                      P_KBUF, P_NDQ, P_NQ, P_NSUB, P_QMAX, P_QMIN, P_RI1, P_RI2, P_RL1, P_RLC1,
-                     P_RLC2, P_RM1, P_RM2, P_ROBUST, P_VREST, P_XL1, P_XLC1, P_XLC2, P_XM1,
+                     P_RLC2, P_RM1, P_RM2, P_ROBUST, P_VDRIFT, P_VREST, P_XL1, P_XLC1, P_XLC2, P_XM1,
                      P_XM2)
 from .params import BOUND_NAMES, RELATIVE_NAMES, ArmParams, GuardParams
 
@@ -124,6 +124,10 @@ def fill_robust(P: np.ndarray, arm: ArmParams, params: GuardParams) -> None:
         dr = max(rest_deviation(P, q1, q2)[i]
                  for q1 in np.linspace(-math.pi, math.pi, 25) for q2 in np.linspace(-math.pi, math.pi, 25))
         P[P_BUF[i]] = _buffer_depth(dr, dt, ETA * P[P_CBRAKE], KBUF)
+        # settled()'s speed bound at the worst posture (the grid's, ×1.25 for the postures
+        # between): above it no posture lets a plan end drifting, so the deviations need
+        # not be evaluated there
+        P[P_VDRIFT[i]] = 1.25 * 2.0 * dt * dr * DEVIATION_PAD / (P[P_CBRAKE] * ETA)
 
 
 @njit(cache=True)
