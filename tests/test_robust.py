@@ -209,7 +209,7 @@ def test_a_drifting_plan_ends_only_where_the_braking_is_efficient():
     from guard.backup import backup_accel, rollout, settled
     from guard.robust import ETA
     P = IntervalGuard(HARD, HARD_LIM, 1e-3, GuardParams(param_uncertainty=0.1)).P
-    x = (-0.3818, -0.5236, -0.8185, 0.1607)
+    x = (-0.6811, 0.8922, -0.0315, -0.0279)
     a = backup_accel(P, *x)
     rho = (model_deviation(P, *x, *a)[1] - model_deviation(P, *x[:2], 0.0, 0.0, 0.0, 0.0)[1]) * 1.1 / abs(a[1])
     assert rho > 1.0 - ETA
