@@ -167,57 +167,8 @@ def backup_accel(P, q1, q2, v1, v2):
     # u_i = (v_i²/e_i)/s_i. Braking a joint that has room as hard as one that has none made
     # every plan from a state with the far joint moving fail, so the guard stopped that
     # joint first (docs/design.md §4.1, §10).
-    rw = tgt / _urgency(P, q1, q2, v1, v2, s1, s2)
-    a1, a2 = _realizable(P, q1, q2, v1, v2, blo, bhi, wlo, whi, rw)
-    if P[P_ROBUST] != 0.0:
-        a1, a2 = _robust_repick(P, q1, q2, v1, v2, tgt, blo, bhi, wlo, whi, rw, a1, a2)
-    return a1, a2
-
-
-@njit(cache=True, inline="always")
-def _speedup(P, q1, q2, v1, v2, a1, a2):
-    """The worse joint's worst-case speed-up under β's acceleration ``a``: the part of its
-    speed room ``v_max − |v|`` one step of the worst-case plant (the padded deviation at
-    ``a``, toward its motion) uses up; ≤ 0 when no joint can speed up."""
-    e1, e2 = model_deviation(P, q1, q2, v1, v2, a1, a2)
-    worst = -np.inf
-    for i in range(2):
-        v = v1 if i == 0 else v2
-        a = a1 if i == 0 else a2
-        e = (e1 if i == 0 else e2) * DEVIATION_PAD
-        g = (a if v >= 0.0 else -a) + e
-        room = max(P[P_VMAX1 if i == 0 else P_VMAX2] - abs(v), 1e-9)
-        worst = max(worst, g * P[P_DT] / room)
-    return worst
-
-
-@njit(cache=True)
-def _robust_repick(P, q1, q2, v1, v2, tgt, blo, bhi, wlo, whi, rw, a1, a2):
-    """β under declared uncertainty: where a braked joint is braked less than the
-    worst-case plant's deviation (the coupled limits spent the braking on the other joint,
-    leaving it at ``a_i ≈ 0``), the box is narrowed to ask that much of it, and the re-pick
-    is taken if its worse joint's worst-case speed-up (:func:`_speedup`) is smaller. Without
-    it that joint is sped up by the deviation, past ``v_max``, on every plan from there
-    (docs/design.md §11)."""
-    g0 = _speedup(P, q1, q2, v1, v2, a1, a2)
-    if g0 <= 0.0:
-        return a1, a2
-    e1, e2 = model_deviation(P, q1, q2, v1, v2, a1, a2)
-    lo = blo.copy()
-    hi = bhi.copy()
-    for i in range(2):
-        v = v1 if i == 0 else v2
-        if tgt[i] * v >= 0.0:
-            continue
-        m = min((e1 if i == 0 else e2) * DEVIATION_PAD, abs(tgt[i]))
-        if tgt[i] < 0.0:
-            hi[i] = min(hi[i], -m)
-        else:
-            lo[i] = max(lo[i], m)
-    b1, b2 = _realizable(P, q1, q2, v1, v2, lo, hi, wlo, whi, rw)
-    if _speedup(P, q1, q2, v1, v2, b1, b2) < g0:
-        return b1, b2
-    return a1, a2
+    return _realizable(P, q1, q2, v1, v2, blo, bhi, wlo, whi,
+                       tgt / _urgency(P, q1, q2, v1, v2, s1, s2))
 
 
 @njit(cache=True, inline="always")

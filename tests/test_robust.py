@@ -226,20 +226,3 @@ def test_certified_region_shrinks_as_the_declared_uncertainty_grows():
     assert 0.0 < f[2] < f[1] < f[0] < 1.0
     # every state certified under a wider box is certified under a narrower one
     assert not (r.certified[2] & ~r.certified[0]).any()
-
-
-def test_beta_brakes_a_joint_the_coupled_limits_left_to_the_deviation():
-    """Where the coupled limits leave a braked joint at a = 0 (the other joint's stop more
-    urgent), the worst-case plant speeds it up toward v_max at every step of the plan; the
-    robust β re-picks with that joint braked by the deviation, and its worse joint then uses
-    up less of its speed room per step."""
-    from guard.backup import _speedup, backup_accel
-    P = IntervalGuard(HARD, HARD_LIM, 1e-3, GuardParams(param_uncertainty=0.1)).P
-    plain = P.copy()
-    plain[L.P_ROBUST] = 0.0          # β's exact-model pick (no buffer acts this far inside)
-    x = (0.8932, 0.4011, -0.8891, -0.8507)
-    a0 = backup_accel(plain, *x)
-    a1 = backup_accel(P, *x)
-    assert a0[0] == 0.0 and a1[0] > 0.0                  # joint 1 moves down: braked now
-    assert a1[1] > 0.0                                   # joint 2 still braked, not pushed on
-    assert _speedup(P, *x, *a1) < 0.5 * _speedup(P, *x, *a0)
