@@ -226,3 +226,17 @@ def test_certified_region_shrinks_as_the_declared_uncertainty_grows():
     assert 0.0 < f[2] < f[1] < f[0] < 1.0
     # every state certified under a wider box is certified under a narrower one
     assert not (r.certified[2] & ~r.certified[0]).any()
+
+
+@pytest.mark.xfail(strict=True, reason="open soundness gap (docs/design.md §11, β's coupled "
+                   "priority): the robust guard violates on these sweep scenarios; strict, so "
+                   "that a fix shows up here and the record is updated")
+@pytest.mark.parametrize("name", ["random-201-23", "random-202-31"])
+def test_known_robust_violations_are_still_open(name):
+    from pathlib import Path
+
+    from bench.runner import run
+    from bench.scenarios import load_scenarios
+    path = Path(__file__).resolve().parent.parent / "reports" / "robust_violations.toml"
+    sc = load_scenarios(path)[name][0]
+    assert run(sc, "interval").metrics.max_violation_rad == 0.0
