@@ -500,13 +500,24 @@ def _section_tables(page: _Page, recs) -> None:
         page.table(sorted(wrows, key=lambda r: (r["scenario"], float(r["variant"][2:]))))
 
 
-def _section_robust(page: _Page, robust: dict | None) -> None:
+def _section_robust(page: _Page, robust: dict | None, safety: list = ()) -> None:
     """``robust.json`` (``benchmarks/robust.py``): what each declaration costs on the paper
-    scenarios at 1 ms, and the safety runs at every δt (docs/design.md §11)."""
+    scenarios at 1 ms, and the safety runs at every δt (docs/design.md §11); the randomized
+    sweeps and attacks of ``safety.json`` run with declared uncertainty, violations first."""
     if not robust:
         return
     rows = robust["rows"]
     page.heading(2, "Declared uncertainty (robust guard, paper scenarios)")
+    declared = [e for e in safety if "--uncertainty" in e["label"] or "--noise" in e["label"]]
+    bad = [e for e in declared if e["violations"]]
+    if bad:
+        page.para("**Not yet safe on randomized scenarios.** With declared uncertainty the "
+                  "guard violated a limit in " + "; ".join(
+                      f"`{e['label']}`: {e['violations']} of {e.get('n', e.get('tried'))} "
+                      f"(worst {-e['min_clearance_rad']:.2g} rad)" for e in bad)
+                  + ". The cause is an open soundness gap of the robust plan for two coupled "
+                  "joints (docs/design.md §11); the scenarios are in "
+                  "`robust_violations.toml` and `attack_robust_scenarios.toml`.")
     page.para(f"Written by `benchmarks/robust.py` at commit {robust['commit']}: the plant a "
               "corner of the ±10 % box when parameters are declared, noise |n_q| ≤ 1e-4 rad, "
               "|n_dq| ≤ 1e-3 rad/s when noise is (uniform under Gauss–Seidel, worst-case under "
@@ -547,7 +558,7 @@ def build_report(out: Path = Path("reports"), valid_zone: bool = True) -> list[P
         page.para("Written by `benchmarks/safety.py`. A violation here would be a bug to fix, "
                   "not a number to report: the guard is meant to have none.")
         page.bullets([_safety_line(e) for e in safety])
-    _section_robust(page, _read_json(out / "robust.json", None))
+    _section_robust(page, _read_json(out / "robust.json", None), safety)
     _section_tables(page, recs)
     if vz_counts:
         page.heading(2, "Valid zone: certificate vs sampling")
