@@ -511,7 +511,7 @@ def _section_robust(page: _Page, robust: dict | None, safety: list = ()) -> None
     declared = [e for e in safety if "--uncertainty" in e["label"] or "--noise" in e["label"]]
     bad = [e for e in declared if e["violations"]]
     if bad:
-        page.para("**Not yet safe on randomized scenarios.** With declared uncertainty the "
+        page.para("Not yet safe on randomized scenarios: with declared uncertainty the "
                   "guard violated a limit in " + "; ".join(
                       f"`{e['label']}`: {e['violations']} of {e.get('n', e.get('tried'))} "
                       f"(worst {-e['min_clearance_rad']:.2g} rad)" for e in bad)
