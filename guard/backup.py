@@ -27,8 +27,8 @@ from .dynamics import bias, mass_matrix
 from .layout import (P_B, P_BUF, P_CBRAKE, P_DG1, P_DG2, P_DT, P_G1, P_G2, P_HSTEPS, P_KP, P_KV,
                      P_MGRID, P_MSTOP, P_NDQ, P_NQ, P_QMAX, P_QMAX1, P_QMAX2, P_QMIN, P_QMIN1, P_QMIN2, P_ROBUST, P_TMAX1,
                      P_TMAX2, P_VDRIFT1, P_VDRIFT2, P_VMAX1, P_VMAX2, P_VREST)
-from .robust import (DEVIATION_PAD, ETA, buffer_push, model_deviation, rest_deviation,
-                     target_noise, worst_step)
+from .robust import (DEVIATION_PAD, ETA, buffer_push, drift_speed, model_deviation,
+                     rest_deviation, target_noise, worst_step)
 
 __all__ = ["pick_accel", "limit_weights", "backup_accel", "backup_torque", "holds", "settled",
            "rollout", "recovery_torque", "recovery_margin", "recovered",
@@ -332,7 +332,7 @@ def _drifting(P, q, v, a, e0, ea, i):
     # β brakes (a opposes v), the deviation takes back at most ea − e0 of it
     if a * v < 0.0 and (ea - e0) * DEVIATION_PAD > (1.0 - ETA) * abs(a):
         return False
-    return abs(v) <= max(P[P_VREST], 2.0 * P[P_DT] * e0 * DEVIATION_PAD / (P[P_CBRAKE] * ETA))
+    return abs(v) <= max(P[P_VREST], drift_speed(P, e0))
 
 
 @njit(cache=True)

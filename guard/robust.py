@@ -31,7 +31,7 @@ from .params import BOUND_NAMES, RELATIVE_NAMES, ArmParams, GuardParams
 
 __all__ = ["param_box", "fill_robust", "model_deviation", "noise_deviation", "toward",
            "worst_step", "strict_shift", "buffer_push", "noise_shift", "target_noise",
-           "rest_deviation", "KBUF", "DEVIATION_PAD", "ETA"]
+           "rest_deviation", "drift_speed", "KBUF", "DEVIATION_PAD", "ETA"]
 
 #: Position feedback of the robust braking policy inside a buffer, κ_b δt: with the braking
 #: cap c = 1/4 the buffer's closed loop has the real roots 0.93 and 0.82, so its response to
@@ -127,7 +127,15 @@ def fill_robust(P: np.ndarray, arm: ArmParams, params: GuardParams) -> None:
         # settled()'s speed bound at the worst posture (the grid's, ×1.25 for the postures
         # between): above it no posture lets a plan end drifting, so the deviations need
         # not be evaluated there
-        P[P_VDRIFT[i]] = 1.25 * 2.0 * dt * dr * DEVIATION_PAD / (P[P_CBRAKE] * ETA)
+        P[P_VDRIFT[i]] = 1.25 * drift_speed(P, dr)
+
+
+@njit(cache=True, inline="always")
+def drift_speed(P, e0):
+    """Fastest speed [rad/s] a joint may end a plan drifting with under a push at rest
+    ``e0`` [rad/s²] (unpadded; padded here as the worst-case plant pads it): twice the drift
+    speed ``e0 δt / (c η)`` of β at the least efficiency :data:`ETA` (:func:`guard.backup.settled`)."""
+    return 2.0 * P[P_DT] * e0 * DEVIATION_PAD / (P[P_CBRAKE] * ETA)
 
 
 @njit(cache=True)
