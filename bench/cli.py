@@ -115,10 +115,9 @@ def cmd_bench(a) -> int:
 
 def cmd_attack(a) -> int:
     from .attack import attack
+    from .randomized import noise_table
     masters = ("gauss-seidel", "jacobi") if a.master == "both" else (a.master,)
-    noise = None
-    if a.noise_q > 0 or a.noise_dq > 0:
-        noise = {"kind": a.noise_kind, "q": a.noise_q, "dq": a.noise_dq}
+    noise = noise_table(a.noise_kind, a.noise_q, a.noise_dq)
     res = attack(n_random=a.random, rounds=a.rounds, population=a.population, elite=a.elite,
                  seed=a.seed, t_end=a.t_end, masters=masters, jobs=a.jobs,
                  uncertainty=a.uncertainty, noise=noise)

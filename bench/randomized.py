@@ -18,7 +18,7 @@ from guard.layout import P_A, P_B, P_D, P_G1, P_G2
 from guard.params import ArmParams, Limits
 from guard.reference import make_reference
 
-__all__ = ["DIMS", "DTS", "PLANT_DIMS", "entry_from_unit", "random_entries", "uncertain",
+__all__ = ["DIMS", "DTS", "PLANT_DIMS", "entry_from_unit", "random_entries", "uncertain", "noise_table",
            "write_entries", "toml_value"]
 
 #: The axes of the unit cube, in order.
@@ -189,6 +189,12 @@ def stoppable(arm, limits, dt, q, dq, lags=(0, 1)) -> bool:
 
 #: The plant parameters an uncertain scenario draws within the declared box.
 PLANT_DIMS = ("m1", "m2", "lc1", "lc2", "I1", "I2")
+
+
+def noise_table(kind: str, q: float, dq: float) -> dict | None:
+    """The ``noise`` table (``kind``, ``q`` [rad], ``dq`` [rad/s]) :func:`uncertain` takes,
+    or None when both bounds are zero."""
+    return {"kind": kind, "q": q, "dq": dq} if q > 0 or dq > 0 else None
 
 
 def uncertain(entry: dict, y, uncertainty: float = 0.0, noise: dict | None = None) -> dict:

@@ -100,9 +100,8 @@ def _parser() -> argparse.ArgumentParser:
 
 def _declared(args) -> tuple[dict | None, str]:
     """The noise table of the arguments (None without noise) and the label's suffix."""
-    noise = None
-    if args.noise_q > 0 or args.noise_dq > 0:
-        noise = {"kind": args.noise_kind, "q": args.noise_q, "dq": args.noise_dq}
+    from bench.randomized import noise_table
+    noise = noise_table(args.noise_kind, args.noise_q, args.noise_dq)
     label = f" --uncertainty {args.uncertainty:g}" if args.uncertainty > 0 else ""
     if noise:
         label += f" --noise {args.noise_kind} {args.noise_q:g} rad {args.noise_dq:g} rad/s"
