@@ -95,17 +95,21 @@ def fig_certified_region(regions: dict, title=""):
     for ax, (name, region) in zip(axes[0], regions.items()):
         colors = plt.cm.viridis(np.linspace(0.0, 0.85, len(region.uncertainties)))
         for k, (u, c) in enumerate(zip(region.uncertainties, colors)):
+            # proven (the tube) solid, the worst-case rollout's (not proven) dashed
+            kind = region.certificates[k] if region.certificates else ""
+            ls = "--" if kind == "worst-case rollout" else "-"
             if region.certified[k].any() and not region.certified[k].all():
                 ax.contour(region.e, region.v, region.certified[k].astype(float), levels=[0.5],
-                           colors=[c], linewidths=1.8)
-            ax.plot([], [], color=c, lw=1.8,
-                    label=f"±{u * 100:g} %: {region.fraction()[k] * 100:.0f} % certified")
+                           colors=[c], linewidths=1.8, linestyles=ls)
+            ax.plot([], [], color=c, lw=1.8, ls=ls,
+                    label=f"±{u * 100:g} % ({kind or 'exact'}): "
+                          f"{region.fraction()[k] * 100:.0f} % certified")
         ax.set_xlabel("distance of joint 1 to its upper limit [rad]")
         ax.set_ylabel("speed of joint 1 toward it [rad/s]")
         ax.set_title(name, fontsize=9)
         ax.legend(fontsize=8, loc="lower right")
         ax.grid(alpha=0.3)
-    fig.suptitle(title or "Certified region of joint 1 (joint 2 at rest): it shrinks as the "
-                          "declared uncertainty grows", fontsize=10)
+    fig.suptitle(title or "Certified region of joint 1 (joint 2 at rest) as the declared "
+                          "uncertainty grows; dashed: the worst-case rollout, not proven", fontsize=10)
     fig.tight_layout()
     return fig

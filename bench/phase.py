@@ -13,6 +13,7 @@ from guard.backup import rollout
 from guard.guard import IntervalGuard
 from guard.params import GuardParams
 from guard.robust import noise_shift
+from guard.tube import tube_plan
 from guard.oracle import dense_path_torque
 
 __all__ = ["ValidZone", "valid_zone", "CertifiedRegion", "certified_region"]
@@ -66,7 +67,10 @@ class CertifiedRegion:
     toward it at ``v`` [rad/s] (shape (n_v,)), joint 2 at rest at ``q2``. ``certified[k]``
     (shape (n_v, n_e), bool) marks the states whose braking plan the guard built with
     ``param_uncertainty = uncertainties[k]`` (and the noise bounds) certifies: the set the
-    guard keeps the arm in shrinks as the declared uncertainty grows.
+    guard keeps the arm in shrinks as the declared uncertainty grows. ``certificates[k]`` is
+    the guard's :attr:`guard.IntervalGuard.certificate` there: where the declared box admits
+    a tube the region is proven, where it does not it is the worst-case rollout's, which is
+    not (docs/design.md §11).
     """
 
     e: np.ndarray
@@ -75,6 +79,7 @@ class CertifiedRegion:
     certified: np.ndarray
     noise_q: float
     noise_dq: float
+    certificates: tuple = ()
 
     def fraction(self) -> np.ndarray:
         """Share of the grid certified, per uncertainty (shape (K,))."""
@@ -84,19 +89,29 @@ class CertifiedRegion:
 def certified_region(arm, limits, uncertainties=(0.0, 0.05, 0.1, 0.2), q2=0.5, n_e=60,
                      n_v=60, e_max=0.6, v_max=None, dt=1e-3, noise_q=0.0,
                      noise_dq=0.0) -> CertifiedRegion:
-    """:class:`CertifiedRegion` of ``arm`` under ``limits``: the guard's own test
-    (:func:`guard.backup.rollout` from the worst true state of the measured one) on a grid
-    of joint-1 states, for each declared ``param_uncertainty``."""
+    """:class:`CertifiedRegion` of ``arm`` under ``limits``: the guard's own test on a grid of
+    joint-1 states, for each declared ``param_uncertainty``: the tube from the measured
+    state's noise box (:func:`guard.tube.tube_plan`) where the build verified one, else
+    :func:`guard.backup.rollout` from the worst true state of the measured one."""
     vm = float(limits.v_max[0]) if v_max is None else v_max
     es = np.linspace(e_max / n_e, e_max, n_e)
     vs = np.linspace(vm / n_v, vm, n_v)
     C = np.zeros((len(uncertainties), n_v, n_e), bool)
+    kinds = []
     for k, u in enumerate(uncertainties):
         g = IntervalGuard(arm, limits, dt, GuardParams(param_uncertainty=u, noise_q=noise_q,
                                                        noise_dq=noise_dq))
         P = g.P
+        kinds.append(g.certificate)
         for j, v in enumerate(vs):
             for i, e in enumerate(es):
-                x = noise_shift(P, limits.q_max[0] - e, q2, v, 0.0, 1.0)
-                C[k, j, i] = rollout(P, *x, 0, 0.0, 0.0, 0.0)[0]
-    return CertifiedRegion(es, vs, tuple(float(u) for u in uncertainties), C, noise_q, noise_dq)
+                q1 = limits.q_max[0] - e
+                if g.certificate == "tube":
+                    C[k, j, i] = tube_plan(P, q1 - noise_q, q1 + noise_q, v - noise_dq, v + noise_dq,
+                                           q2 - noise_q, q2 + noise_q, -noise_dq, noise_dq,
+                                           False, 0.0, 0.0, 0.0, 0.0, 0.0)[0]
+                else:
+                    x = noise_shift(P, q1, q2, v, 0.0, 1.0)
+                    C[k, j, i] = rollout(P, *x, 0, 0.0, 0.0, 0.0)[0]
+    return CertifiedRegion(es, vs, tuple(float(u) for u in uncertainties), C, noise_q, noise_dq,
+                           tuple(kinds))

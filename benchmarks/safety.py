@@ -29,6 +29,13 @@ def summarize(folder: Path, label: str, wall_s: float | None = None) -> dict:
     recs = [r for r in json.loads((folder / "results.json").read_text()) if r["guard"] == "interval"]
     lib = load_scenarios(folder / "random_scenarios.toml")
     masters = sorted({lib[r["scenario"]][0].master for r in recs})
+    by_cert = {}
+    for r in recs:
+        d = by_cert.setdefault(_certificate(lib[r["scenario"]][0]),
+                               {"n": 0, "violations": 0, "fallback_steps": 0})
+        d["n"] += 1
+        d["violations"] += r["max_violation_rad"] > 0
+        d["fallback_steps"] += r["fallbacks"]
     per_dt = {}
     for r in recs:
         d = per_dt.setdefault(f"{r['dt'] * 1e3:g} ms", {"n": 0, "violations": 0, "fallback_steps": 0,
@@ -45,7 +52,16 @@ def summarize(folder: Path, label: str, wall_s: float | None = None) -> dict:
             "min_clearance_rad": min(r["min_clearance_rad"] for r in recs),
             "step_us_p50_median": sorted(r["step_us_p50"] for r in recs)[len(recs) // 2],
             "step_us_max": max(r["step_us_max"] for r in recs),
-            "per_dt": per_dt, "wall_s": wall_s}
+            "per_dt": per_dt, "per_certificate": by_cert, "wall_s": wall_s}
+
+
+def _certificate(scenario) -> str:
+    """What the guard's certificates rest on in ``scenario`` (``IntervalGuard.certificate``)."""
+    from bench.methods import make_method
+    from bench.runner import method_options
+    g = make_method("interval", scenario.model, scenario.limits, scenario.dt,
+                    **method_options(scenario, "interval", None))
+    return g.certificate
 
 
 def _commit() -> str:

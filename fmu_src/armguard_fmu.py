@@ -8,7 +8,7 @@ from fmu_common import ArmguardSlave, arm_and_limits, declare_arm, guard_params,
 
 numba_cache_dir()
 
-from guard.guard import fill_reference  # noqa: E402
+from guard.guard import UNPROVEN, fill_reference  # noqa: E402
 
 _INPUTS = (("q1", "rad", "measured angle of joint 1"), ("q2", "rad", "measured angle of joint 2"),
            ("dq1", "rad/s", "measured speed of joint 1"), ("dq2", "rad/s", "measured speed of joint 2"),
@@ -62,6 +62,8 @@ class ArmGuard(ArmguardSlave):
         try:
             self._guard = self._build(self.dt)
             self._guard.warmup()
+            if self._guard.certificate == "worst-case rollout":
+                self.warn(UNPROVEN)
             import numpy as np
             from guard.layout import R_SIZE
             self._r = np.zeros(R_SIZE)   # reused every step: the guard's fast path reads it
@@ -84,6 +86,8 @@ class ArmGuard(ArmguardSlave):
         mem = self._guard.memory()
         g = self._build(step_size)
         g.restore(mem)
+        if g.certificate == "worst-case rollout" and self._guard.certificate != g.certificate:
+            self.warn(UNPROVEN)
         self._guard = g
         self.log(f"ArmGuard: communication step {step_size:g} s differs from parameter dt = "
                  f"{self.dt:g} s; guard rebuilt for it")

@@ -5,6 +5,7 @@ import enum
 import functools
 import math
 import time
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -15,6 +16,11 @@ from .params import ArmParams, GuardParams, Limits
 from .backup import backup_torque, recovered, recovery_torque
 from .robust import fill_robust, model_deviation
 from .search import computed_torque, guard_step
+
+#: Said when the declared uncertainty admits no tube (docs/design.md §11).
+UNPROVEN = ("the declared uncertainty admits no tube at this dt (guard.tube): the guard runs on "
+            "the worst-case rollout, whose safety is not proven and which has violated limits "
+            "on randomized scenarios; declare a smaller box or noise, or a shorter dt")
 
 __all__ = ["Mode", "State", "Reference", "Command", "IntervalGuard", "default_margins",
            "max_acceleration", "validate_inputs", "classify_inputs", "safe_torque", "fill_reference"]
@@ -257,9 +263,22 @@ class IntervalGuard:
         self.dt = float(dt)
         self.params = params = params or GuardParams()
         self.P = P = param_vector(arm, limits, self.dt, params)
+        if self.certificate == "worst-case rollout":
+            warnings.warn(UNPROVEN, stacklevel=2)
         self.margin = float(P[L.P_MHARD])
         self.stop_margin = float(P[L.P_MSTOP])
         self.reset()
+
+    @property
+    def certificate(self) -> str:
+        """What the guard's certificates rest on (docs/design.md §11): ``"exact"`` (no
+        uncertainty declared), ``"tube"`` (declared uncertainty, every path of every plant
+        enclosed: proven up to the sampled bounds of the tube's build), or ``"worst-case
+        rollout"`` (declared uncertainty too large for a tube: the worst-case plant's plan
+        from one start, which is *not* proven and has violated on randomized scenarios)."""
+        if self.P[L.P_ROBUST] == 0.0:
+            return "exact"
+        return "tube" if self.P[L.P_TOK] != 0.0 else "worst-case rollout"
 
     def reset(self) -> None:
         """Forget the torque history (delay compensation)."""

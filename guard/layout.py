@@ -70,6 +70,34 @@ PARAM_FIELDS = (
     ("BUF2", "depth of joint 2's buffer at each limit [rad]"),
     ("VDRIFT1", "fastest speed joint 1 may end a plan drifting with, over every posture [rad/s]"),
     ("VDRIFT2", "fastest speed joint 2 may end a plan drifting with, over every posture [rad/s]"),
+    # The robust certificate (guard/tube.py, docs/design.md §11): bounds uniform over every
+    # posture within the limits, so that they hold along any path of the true arm.
+    ("TOK", "1: the tube's terminal sets were verified invariant (else no robust action is certified)"),
+    ("TACC1", "shape w1 of β_r's braking box: joint 1's reach at rest over every posture [rad/s²]"),
+    ("TACC2", "shape w2 of β_r's braking box [rad/s²]"),
+    ("TLUP", "largest scale λ of the braking box any state allows [-]"),
+    ("TR11", "deviation of joint 1 per unit |a1| over the box [-]"),
+    ("TR12", "deviation of joint 1 per unit |a2| [-]"),
+    ("TR21", "deviation of joint 2 per unit |a1| [-]"),
+    ("TR22", "deviation of joint 2 per unit |a2| [-]"),
+    ("TC1", "deviation of joint 1 per V² (Coriolis) [1/rad]"),
+    ("TC2", "deviation of joint 2 per V² [1/rad]"),
+    ("TG1", "deviation of joint 1 from gravity, over every posture [rad/s²]"),
+    ("TG2", "deviation of joint 2 from gravity [rad/s²]"),
+    ("TMI11", "largest |M⁻¹|₁₁ over every posture [1/(kg·m²)]"),
+    ("TMI12", "largest |M⁻¹|₁₂ [1/(kg·m²)]"),
+    ("TMI22", "largest |M⁻¹|₂₂ [1/(kg·m²)]"),
+    ("TFM", "factor from the model's |M⁻¹| to any plant's of the box [-]"),
+    ("TEMAX1", "disturbance of joint 1 at full braking and speed [rad/s²] (reported, not used)"),
+    ("TEMAX2", "disturbance of joint 2 at full braking and speed [rad/s²]"),
+    ("TS1", "terminal |s| bound of joint 1, Gauss–Seidel world [rad/s]"),
+    ("TS2", "terminal |s| bound of joint 2, Gauss–Seidel world [rad/s]"),
+    ("TSL1", "terminal |s| bound of joint 1, one-step-late world [rad/s]"),
+    ("TSL2", "terminal |s| bound of joint 2, one-step-late world [rad/s]"),
+    ("TMQ1", "terminal bound on joint 1's motion over a step, one-step-late world [rad]"),
+    ("TMQ2", "terminal bound on joint 2's motion over a step [rad]"),
+    ("TMV1", "terminal bound on joint 1's speed change over a step [rad/s]"),
+    ("TMV2", "terminal bound on joint 2's speed change over a step [rad/s]"),
 )
 P_SIZE = len(PARAM_FIELDS)
 (P_A, P_B, P_D, P_G1, P_G2,
@@ -83,7 +111,10 @@ P_SIZE = len(PARAM_FIELDS)
  P_LSITER, P_ROLLOUT, P_MSLACK,
  P_ROBUST, P_DG1, P_DG2, P_GRAV, P_XM1, P_XM2, P_XL1, P_XLC1, P_XLC2,
  P_RM1, P_RM2, P_RL1, P_RLC1, P_RLC2, P_RI1, P_RI2, P_DEVPAD,
- P_NQ, P_NDQ, P_KBUF, P_BUF1, P_BUF2, P_VDRIFT1, P_VDRIFT2) = range(P_SIZE)
+ P_NQ, P_NDQ, P_KBUF, P_BUF1, P_BUF2, P_VDRIFT1, P_VDRIFT2,
+ P_TOK, P_TACC1, P_TACC2, P_TLUP, P_TR11, P_TR12, P_TR21, P_TR22, P_TC1, P_TC2, P_TG1, P_TG2,
+ P_TMI11, P_TMI12, P_TMI22, P_TFM, P_TEMAX1, P_TEMAX2,
+ P_TS1, P_TS2, P_TSL1, P_TSL2, P_TMQ1, P_TMQ2, P_TMV1, P_TMV2) = range(P_SIZE)
 
 #: Per-joint fields as pairs, indexed by joint (0 or 1).
 P_QMIN = (P_QMIN1, P_QMIN2)
@@ -92,6 +123,14 @@ P_VMAX = (P_VMAX1, P_VMAX2)
 P_TMAX = (P_TMAX1, P_TMAX2)
 P_BUF = (P_BUF1, P_BUF2)
 P_VDRIFT = (P_VDRIFT1, P_VDRIFT2)
+P_TACC = (P_TACC1, P_TACC2)
+P_TC = (P_TC1, P_TC2)
+P_TG = (P_TG1, P_TG2)
+P_TEMAX = (P_TEMAX1, P_TEMAX2)
+P_TS = (P_TS1, P_TS2)
+P_TSL = (P_TSL1, P_TSL2)
+P_TMQ = (P_TMQ1, P_TMQ2)
+P_TMV = (P_TMV1, P_TMV2)
 
 #: ``(name, meaning)`` of each field of ``r``, the reference at time t.
 REF_FIELDS = (

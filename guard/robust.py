@@ -27,6 +27,7 @@ from .layout import (P_B, P_BUF, P_CBRAKE, P_DEVPAD, P_DG1, P_DG2, P_DT, P_G1, P
                      P_KBUF, P_NDQ, P_NQ, P_NSUB, P_QMAX, P_QMIN, P_RI1, P_RI2, P_RL1, P_RLC1,
                      P_RLC2, P_RM1, P_RM2, P_ROBUST, P_VDRIFT, P_VREST, P_XL1, P_XLC1, P_XLC2, P_XM1,
                      P_XM2)
+from .tube import fill_tube
 from .params import BOUND_NAMES, RELATIVE_NAMES, ArmParams, GuardParams
 
 __all__ = ["param_box", "fill_robust", "model_deviation", "noise_deviation", "toward",
@@ -128,6 +129,8 @@ def fill_robust(P: np.ndarray, arm: ArmParams, params: GuardParams) -> None:
         # between): above it no posture lets a plan end drifting, so the deviations need
         # not be evaluated there
         P[P_VDRIFT[i]] = 1.25 * drift_speed(P, dr)
+    radii = [P[f] for f in (P_RM1, P_RM2, P_RL1, P_RLC1, P_RLC2, P_RI1, P_RI2)]
+    fill_tube(P, arm, radii, P[P_DEVPAD], 1.0 + P[P_DEVPAD] * _rel_spread(P))
 
 
 @njit(cache=True, inline="always")

@@ -35,9 +35,10 @@ from .backup import (accel_scales, backup_torque, fallback_torque, limit_weights
 from .certificate import certify_state
 from .dynamics import bias, inverse, mass_matrix, solve2, zoh_step
 from .interval import add, scale
+from .tube import enclose_step, tube_accept, tube_torque
 from .robust import DEVIATION_PAD, model_deviation, noise_shift, strict_shift, worst_step
 from .layout import (P_BUDGET, P_DT, P_EPS, P_KP, P_KV, P_LSITER, P_MGRID, P_MHARD, P_MSLACK,
-                     P_NDQ, P_ROBUST,
+                     P_NDQ, P_ROBUST, P_TOK,
                      P_MSTOP, P_NQ, P_NSUB, P_OBJ, P_QMAX, P_QMAX1, P_QMAX2, P_QMIN, P_QMIN1, P_QMIN2,
                      P_REFINE, P_ROLLOUT, P_TMAX, P_TMAX1, P_TMAX2, P_VMAX, P_VMAX1, P_VMAX2,
                      R_DDQ1, R_DDQ2, R_DQ1, R_DQ2, R_Q1, R_Q2, R_QN1, R_QN2)
@@ -290,6 +291,9 @@ def accept(P, q1, q2, dq1, dq2, t1, t2, xj, bj, timing, strict=True):
     if P[P_ROLLOUT] == 0.0:
         return exact_check(P, q1, q2, dq1, dq2, t1, t2) == 1
     sl = P[P_MSLACK] if strict else 0.0
+    if _tube_on(P):
+        # declared uncertainty with a verified tube: every path of every plant (§11)
+        return tube_accept(P, q1, q2, dq1, dq2, t1, t2, xj, timing, sl)
     # With declared uncertainty (§11) the step starts from the worst true state; a new
     # action's plan starts two measurement errors and STRICT_SHIFT one-step deviation bounds
     # further still (strict_shift), so that the next step's re-planned backup (from a
@@ -316,6 +320,20 @@ def accept(P, q1, q2, dq1, dq2, t1, t2, xj, bj, timing, strict=True):
 
 
 @njit(cache=True, inline="always")
+def _tube_on(P):
+    """Declared uncertainty, certified by the tube (:mod:`guard.tube`)."""
+    return P[P_ROBUST] != 0.0 and P[P_TOK] != 0.0
+
+
+@njit(cache=True, inline="always")
+def _backup_at(P, q1, q2, v1, v2):
+    """The backup policy's torque: β_r under a verified tube, else β."""
+    if _tube_on(P):
+        return tube_torque(P, q1, q2, v1, v2)
+    return backup_torque(P, q1, q2, v1, v2)
+
+
+@njit(cache=True, inline="always")
 def _accept_at(P, s, t1, t2, xj, bj, timing, strict=True):
     return accept(P, s.q1, s.q2, s.dq1, s.dq2, t1, t2, xj, bj, timing, strict)
 
@@ -325,9 +343,15 @@ def jacobi_world(P, s, pu1, pu2, timing):
     """Where the pending torque ``pu`` takes the arm (``xj``: q1, q2, dq1, dq2) and what the
     backup would output there (``bj``, the first torque of the lagged plan): what a master
     applying every torque one step late makes of the next step. Zeros when not needed."""
-    xj = np.zeros(4)
+    xj = np.zeros(8)
     bj = np.zeros(2)
-    if timing != 0 and P[P_ROLLOUT] != 0.0:
+    if timing != 0 and _tube_on(P):
+        # the box of true states the pending torque leads to, from the measured box
+        nq = P[P_NQ]
+        nv = P[P_NDQ]
+        _, xj[0], xj[1], xj[2], xj[3], xj[4], xj[5], xj[6], xj[7], _, _, _, _ = enclose_step(
+            P, s.q1, s.q2, s.dq1, s.dq2, nq, nq, nv, nv, pu1, pu2)
+    elif timing != 0 and P[P_ROLLOUT] != 0.0:
         x1, x2, x3, x4 = noise_shift(P, s.q1, s.q2, s.dq1, s.dq2, 1.0)
         zj = worst_step(P, x1, x2, x3, x4, pu1, pu2, False)
         xj[0], xj[1], xj[2], xj[3] = zj[0], zj[1], zj[2], zj[3]
@@ -489,7 +513,7 @@ def toward_goal(P, s, wt1, wt2, goal, xj, bj, timing):
     Returns ``(have, t1, t2, w1, w2, objective, boxes)``; ``have`` is False only when the
     backup torque itself is not certified.
     """
-    ub1, ub2 = backup_torque(P, s.q1, s.q2, s.dq1, s.dq2)
+    ub1, ub2 = _backup_at(P, s.q1, s.q2, s.dq1, s.dq2)
     boxes = 1
     if not _accept_at(P, s, ub1, ub2, xj, bj, timing, False):
         return False, 0.0, 0.0, 0.0, 0.0, np.inf, boxes
@@ -579,8 +603,12 @@ def guard_kernel(P, q1, q2, dq1, dq2, tn1, tn2, qn1, qn2, pu1, pu2, timing):
         # within the limits by construction; the clip only removes a last-ulp rounding
         return (_clip(bt1, -P[P_TMAX1], P[P_TMAX1]), _clip(bt2, -P[P_TMAX2], P[P_TMAX2]),
                 MODE_RESCHEDULED, boxes, bw1, bw2)
-    # Fallback (mode 2): no torque is certified; the least overshoot the plans predict.
-    t1, t2 = fallback_torque(P, q1, q2, dq1, dq2)
+    # Fallback (mode 2): no torque is certified now. With a verified tube β_r continues the
+    # plan the last certified step covered; otherwise the least overshoot the plans predict.
+    if _tube_on(P):
+        t1, t2 = tube_torque(P, q1, q2, dq1, dq2)
+    else:
+        t1, t2 = fallback_torque(P, q1, q2, dq1, dq2)
     return t1, t2, MODE_FALLBACK, boxes, 0.0, 0.0
 
 

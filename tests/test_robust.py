@@ -221,22 +221,40 @@ def test_a_drifting_plan_ends_only_where_the_braking_is_efficient():
 
 def test_certified_region_shrinks_as_the_declared_uncertainty_grows():
     from bench.phase import certified_region
-    r = certified_region(PAPER_ARM, PAPER_HIGH, (0.0, 0.05, 0.1), n_e=12, n_v=12)
+    r = certified_region(PAPER_ARM, PAPER_HIGH, (0.0, 0.02, 0.05), n_e=12, n_v=12)
     f = r.fraction()
+    # ±2 % and ±5 % admit a tube on the paper arm at 1 ms: proven regions, nested
+    assert r.certificates == ("exact", "tube", "tube")
     assert 0.0 < f[2] < f[1] < f[0] < 1.0
     # every state certified under a wider box is certified under a narrower one
-    assert not (r.certified[2] & ~r.certified[0]).any()
+    assert not (r.certified[2] & ~r.certified[1]).any()
+    assert not (r.certified[1] & ~r.certified[0]).any()
 
 
-@pytest.mark.xfail(strict=True, reason="open soundness gap (docs/design.md §11, β's coupled "
-                   "priority): the robust guard violates on these sweep scenarios; strict, so "
-                   "that a fix shows up here and the record is updated")
-@pytest.mark.parametrize("name", ["random-201-23", "random-202-31"])
-def test_known_robust_violations_are_still_open(name):
+def _violator(name):
     from pathlib import Path
 
-    from bench.runner import run
     from bench.scenarios import load_scenarios
     path = Path(__file__).resolve().parent.parent / "reports" / "robust_violations.toml"
-    sc = load_scenarios(path)[name][0]
-    assert run(sc, "interval").metrics.max_violation_rad == 0.0
+    return load_scenarios(path)[name][0]
+
+
+@pytest.mark.xfail(strict=True, reason="open soundness gap (docs/design.md §11): ±10 % on this "
+                   "arm admits no tube, and the worst-case rollout it falls back on violates "
+                   "here; strict, so that a fix shows up here and the record is updated")
+@pytest.mark.parametrize("name", ["random-201-23"])
+def test_known_robust_violations_are_still_open(name):
+    from bench.runner import run
+    assert run(_violator(name), "interval").metrics.max_violation_rad == 0.0
+
+
+def test_the_tube_closes_the_noise_violation():
+    """random-202-31 violated by 0.134 rad under the worst-case rollout; with noise declared
+    its arm admits a tube, and the tube's guard keeps it inside."""
+    from bench.methods import make_method
+    from bench.runner import method_options, run
+    sc = _violator("random-202-31")
+    g = make_method("interval", sc.model, sc.limits, sc.dt, **method_options(sc, "interval", None))
+    assert g.certificate == "tube"
+    m = run(sc, "interval").metrics
+    assert m.max_violation_rad == 0.0

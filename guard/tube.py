@@ -1,0 +1,617 @@
+"""The robust certificate: a tube of boxes that holds every path of every plant of the box
+(docs/design.md §11).
+
+Under declared uncertainty the guard does not know the arm's next state, only a box that
+holds it. Its backup plan must therefore be safe from *every* state of that box, for every
+plant of the parameter box and every measurement in the noise box -- not only from one
+worst-looking corner: a plan re-made one step later from the real state is then a plan the
+certificate has already covered, and the recursion holds by construction.
+
+Three choices make that checkable in a few microseconds:
+
+* **A decoupled braking policy** ``β_r``: each joint brakes on its own state only,
+  ``a_i = sat(−c s_i/δt, A_i)`` with ``s_i = v_i + κ y_i(q_i)`` (``y_i`` the signed depth
+  into a buffer at either limit, the position feedback that holds a joint against a
+  persistent push). ``A`` is a box of accelerations that the torque limits realize at
+  *every* posture within the limits and every speed up to ``v_max`` (:func:`fill_tube`), so
+  the two joints never compete for torque and neither waits on the other.
+* **Uniform disturbance bounds**: how far the true acceleration can be from the commanded
+  one, by a plant of the box, by evaluating the torque at a measurement instead of the true
+  state, and by the state moving under a held torque within the step, bounded over every
+  posture (``P_TR*``, ``P_TC*``, ``P_TG*``, ``P_TMI*``). The bound then holds along any path,
+  not only along the path it was evaluated on.
+* **A box map that is exact on its corners**: per joint, in coordinates ``(q, s)``, the next
+  position and ``s`` are monotone in the start (:func:`tube_map`), so the image of a box is
+  bounded by images of its corners; the only cross term, the buffer's ``κ Δy``, is bounded
+  by the box's position increments. A plan ends when both joints' boxes lie in a terminal
+  set ``T`` verified, at build time, to map into itself (:func:`fill_tube`): then every
+  path stays inside for ever.
+
+The master may apply every torque one step late (Jacobi): β's input is then a measurement
+one step old, which the map takes as a larger input error (the noise plus one step's
+motion, ``lag``); the candidate's own step starts from the box the pending torque leads to.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from .dynamics import bias, forward, mass_matrix, zoh_step
+from .interval import icos, isin
+from .layout import (P_A, P_B, P_BUF, P_D, P_TLUP, P_CBRAKE, P_DT, P_G1, P_G2, P_HSTEPS, P_KBUF, P_MGRID, P_NDQ,
+                     P_NQ, P_NSUB, P_QMAX, P_QMAX1, P_QMAX2, P_QMIN, P_QMIN1, P_QMIN2, P_TACC, P_TACC1, P_TACC2, P_TC1, P_TC2,
+                     P_TEMAX1, P_TEMAX2, P_TFM, P_TG1, P_TG2, P_TMI11, P_TMI12,
+                     P_TMI22, P_TMQ, P_TMV, P_TOK, P_TR11, P_TR12, P_TR21, P_TR22, P_TS,
+                     P_TSL, P_TMAX1, P_TMAX2, P_VMAX, P_VMAX1, P_VMAX2)
+
+__all__ = ["depth", "braking_scale", "tube_accel", "tube_torque", "tube_map", "plan_step", "tube_plan",
+           "enclose_step", "tube_accept", "fill_tube", "KAPPAS"]
+
+#: Candidate values of the buffer's position feedback κ δt, strongest first; the build takes
+#: the one with the shallowest buffers whose terminal sets verify (:func:`fill_tube`).
+KAPPAS = (0.05, 0.03, 0.02, 0.012, 0.007, 0.004, 0.0025, 0.0015, 0.001, 0.0006)
+
+
+@njit(cache=True, inline="always")
+def _sat(x, a):
+    return min(max(x, -a), a)
+
+
+@njit(cache=True, inline="always")
+def depth(P, q, i):
+    """Signed depth [rad] of position ``q`` into joint ``i``'s buffers: > 0 in the upper,
+    < 0 in the lower, 0 between; nondecreasing and 1-Lipschitz in ``q``."""
+    b = P[P_BUF[i]]
+    return max(0.0, q - (P[P_QMAX[i]] - b)) - max(0.0, (P[P_QMIN[i]] + b) - q)
+
+
+@njit(cache=True)
+def braking_scale(P, q1l, q1h, q2l, q2h, V1, V2):
+    """``(λ_lo, λ_hi)``: bounds over the box of postures ``q ∈ [ql, qh]`` and speeds
+    ``|v_i| ≤ V_i`` of the largest ``λ`` for which every acceleration of the box
+    ``|a_i| ≤ λ w_i`` (``w = P_TACC``, the braking box's shape) is realizable:
+    ``λ = min_i (τ_i − |h_i|) / (|M_i1| w_1 + |M_i2| w_2)``. A point is a box of width 0."""
+    b = abs(P[P_B])
+    w1 = P[P_TACC1]
+    w2 = P[P_TACC2]
+    c2l, c2h = icos(q2l, q2h)
+    s2l, s2h = isin(q2l, q2h)
+    s2 = max(abs(s2l), abs(s2h))
+    c1l, c1h = icos(q1l, q1h)
+    cl, ch = icos(q1l + q2l, q1h + q2h)
+    g1 = P[P_G1]
+    g2 = P[P_G2]
+    G1 = max(abs(g1 * c1l), abs(g1 * c1h)) + max(abs(g2 * cl), abs(g2 * ch))
+    G2 = max(abs(g2 * cl), abs(g2 * ch))
+    H1 = G1 + b * s2 * (2.0 * V1 * V2 + V2 * V2)
+    H2 = G2 + b * s2 * V1 * V1
+    m11a = abs(P[P_A] + 2.0 * P[P_B] * c2l)
+    m11b = abs(P[P_A] + 2.0 * P[P_B] * c2h)
+    m12a = P[P_D] + P[P_B] * c2l
+    m12b = P[P_D] + P[P_B] * c2h
+    m22 = abs(P[P_D])
+    M11 = max(m11a, m11b)
+    M12 = max(abs(m12a), abs(m12b))
+    n11 = min(m11a, m11b)
+    n12 = 0.0 if m12a * m12b <= 0.0 else min(abs(m12a), abs(m12b))
+    lo = min((P[P_TMAX1] - H1) / (M11 * w1 + M12 * w2), (P[P_TMAX2] - H2) / (M12 * w1 + m22 * w2))
+    hi = min(P[P_TMAX1] / (n11 * w1 + n12 * w2), P[P_TMAX2] / (n12 * w1 + m22 * w2))
+    return lo * (1.0 - 1e-9), hi
+
+
+@njit(cache=True, inline="always")
+def tube_accel(P, q, v, i, lam):
+    """β_r's commanded acceleration [rad/s²] of joint ``i`` at measured ``(q, v)``, its
+    braking box scaled by ``lam`` (:func:`braking_scale` at the measured state)."""
+    dt = P[P_DT]
+    s = v + P[P_KBUF] / dt * depth(P, q, i)
+    return _sat(-P[P_CBRAKE] * s / dt, max(lam, 0.0) * P[P_TACC[i]])
+
+
+@njit(cache=True)
+def tube_torque(P, q1, q2, v1, v2):
+    """Torque [N·m] of the robust braking policy β_r at a measured state: within the torque
+    limits by construction (where the box cannot be realized at all, ``λ ≤ 0``, it is
+    only gravity's and the Coriolis torque, clipped)."""
+    lam, _ = braking_scale(P, q1, q1, q2, q2, abs(v1), abs(v2))
+    a1 = tube_accel(P, q1, v1, 0, lam)
+    a2 = tube_accel(P, q2, v2, 1, lam)
+    m11, m12, m22 = mass_matrix(P, q2)
+    h1, h2 = bias(P, q1, q2, v1, v2)
+    return (_sat(m11 * a1 + m12 * a2 + h1, P[P_TMAX1]), _sat(m12 * a1 + m22 * a2 + h2, P[P_TMAX2]))
+
+
+@njit(cache=True, inline="always")
+def _smax(x, lo, hi):
+    """``max`` of ``sat(x, A)`` over ``A ∈ [lo, hi]``."""
+    return min(x, hi) if x >= 0.0 else max(x, -lo)
+
+
+@njit(cache=True, inline="always")
+def _smin(x, lo, hi):
+    """``min`` of ``sat(x, A)`` over ``A ∈ [lo, hi]``."""
+    return min(x, lo) if x >= 0.0 else max(x, -hi)
+
+
+@njit(cache=True, inline="always")
+def _torque_error(P, eq1, eq2, ev1, ev2, al1, al2, V):
+    """Bound [N·m] on ``|M(q̃) a + h(q̃, ṽ) − M(q) a − h(q, v)|`` per joint, for states within
+    ``eq`` [rad], ``ev`` [rad/s] of each other, ``|a_i| ≤ al_i``, speeds ``≤ V``."""
+    b = abs(P[P_B])
+    g1 = abs(P[P_G1])
+    g2 = abs(P[P_G2])
+    w = V + max(ev1, ev2)
+    d1 = (b * eq2 * (2.0 * al1 + al2) + g1 * eq1 + g2 * (eq1 + eq2)
+          + b * (3.0 * w * w * eq2 + 2.0 * (w * ev2 + w * ev1 + ev1 * ev2) + 2.0 * w * ev2 + ev2 * ev2))
+    d2 = b * eq2 * al1 + g2 * (eq1 + eq2) + b * (w * w * eq2 + 2.0 * w * ev1 + ev1 * ev1)
+    return d1, d2
+
+
+@njit(cache=True, inline="always")
+def _accel_error(P, d1, d2, f):
+    """``f |M⁻¹|`` (its largest entries over every posture) times a torque bound."""
+    return (f * (P[P_TMI11] * d1 + P[P_TMI12] * d2), f * (P[P_TMI12] * d1 + P[P_TMI22] * d2))
+
+
+@njit(cache=True, inline="always")
+def _dev(P, al1, al2, V):
+    """Bound [rad/s²] on the acceleration any plant of the box adds to the model's, when the
+    model's is within ``al`` and speeds within ``V``, over every posture."""
+    return (P[P_TR11] * al1 + P[P_TR12] * al2 + P[P_TC1] * V * V + P[P_TG1],
+            P[P_TR21] * al1 + P[P_TR22] * al2 + P[P_TC2] * V * V + P[P_TG2])
+
+
+@njit(cache=True, inline="always")
+def _beta_bound(P, al1, al2, V, nq1, nq2, nv1, nv2, x1, x2):
+    """Per joint, a bound [rad/s²] on true acceleration − β_r's command over one step,
+    assuming it is at most ``x`` throughout: a plant of the box, and the torque computed
+    at a point ``n`` off the true state at the step's start and a step's motion off it at
+    any instant of the step (speeds ≤ ``V`` at its start)."""
+    dt = P[P_DT]
+    em1 = al1 + x1
+    em2 = al2 + x2
+    W = V + max(em1, em2) * dt
+    d1, d2 = _torque_error(P, nq1 + W * dt + 0.5 * em1 * dt * dt, nq2 + W * dt + 0.5 * em2 * dt * dt,
+                           nv1 + em1 * dt, nv2 + em2 * dt, al1, al2, W)
+    g1, g2 = _accel_error(P, d1, d2, P[P_TFM])
+    e1, e2 = _dev(P, al1, al2, W)
+    return e1 + g1, e2 + g2
+
+
+@njit(cache=True)
+def beta_disturbance(P, al1, al2, V, nq1, nq2, nv1, nv2):
+    """``(ok, E1, E2)``: :func:`_beta_bound` made self-consistent, an ``E`` with
+    ``bound(E) ≤ E`` (the disturbance the within-step motion assumed), by doubling a first
+    guess; ``ok`` False when four doublings do not reach one."""
+    x1, x2 = _beta_bound(P, al1, al2, V, nq1, nq2, nv1, nv2, 0.0, 0.0)
+    for _ in range(4):
+        x1 = 2.0 * x1 + 1e-12
+        x2 = 2.0 * x2 + 1e-12
+        f1, f2 = _beta_bound(P, al1, al2, V, nq1, nq2, nv1, nv2, x1, x2)
+        if f1 <= x1 and f2 <= x2:
+            return True, f1, f2
+    return False, x1, x2
+
+
+@njit(cache=True, inline="always")
+def _peak(v, b, dt):
+    """``max`` over ``t ∈ [0, δt]`` of ``v t + b t²/2``."""
+    if v > 0.0 and b < 0.0 and v < -b * dt:
+        return v * v / (-2.0 * b)
+    return max(0.0, v * dt + 0.5 * b * dt * dt)
+
+
+@njit(cache=True, inline="always")
+def _in_buffers(P, i, lo, hi, d):
+    """An upper bound on ``|y(q + Δ) − y(q)|`` for ``q, q + Δ ∈ [lo, hi]``, ``|Δ| ≤ d``: the
+    length of ``[lo, hi]`` inside joint ``i``'s buffers, at most ``d``."""
+    b = P[P_BUF[i]]
+    up = max(0.0, hi - max(lo, P[P_QMAX[i]] - b))
+    dn = max(0.0, min(hi, P[P_QMIN[i]] + b) - lo)
+    return min(d, up + dn)
+
+
+@njit(cache=True)
+def tube_map(P, i, ql, qh, sl, sh, ns, E, Alo, Ahi, mg):
+    """One held step of every path of joint ``i`` from the box ``q ∈ [ql, qh]``,
+    ``s ∈ [sl, sh]`` under β_r, its input off by at most ``ns`` in ``s``, its braking box
+    ``A ∈ [Alo, Ahi]``, the acceleration off its command by at most ``E``.
+
+    Returns ``(ok, ql, qh, sl, sh, mq, mv)``: ``ok`` when every path stays ``mg`` inside the
+    position limits over the step and within ``v_max`` at its end; the next box; the largest
+    ``|Δq|`` [rad] and ``|Δv|`` [rad/s] over the step.
+
+    Exact on the corners because, with ``c ≤ 1`` and ``κ δt < 1``, the next ``q`` increases
+    with ``q``, ``s`` and the disturbance, and ``s + a δt`` increases with ``s``; the buffer
+    term ``κ (y(q⁺) − y(q))`` is at most ``κ`` times the part of ``[q, q⁺]`` inside a buffer
+    (``y`` has slope 1 there and 0 between), :func:`_in_buffers`.
+    """
+    dt = P[P_DT]
+    c = P[P_CBRAKE]
+    kb = P[P_KBUF] / dt
+    aup = _smax(-c * (sh - ns) / dt, Alo, Ahi)    # the top corner's least braking
+    alo = _smin(-c * (sl + ns) / dt, Alo, Ahi)
+    bup = aup + E
+    blo = alo - E
+    vt = sh - kb * depth(P, qh, i)
+    vb = sl - kb * depth(P, ql, i)
+    ok = (qh + _peak(vt, bup, dt) <= P[P_QMAX[i]] - mg
+          and ql - _peak(-vb, -blo, dt) >= P[P_QMIN[i]] + mg)
+    nqh = qh + vt * dt + 0.5 * bup * dt * dt
+    nql = ql + vb * dt + 0.5 * blo * dt * dt
+    dh = (sh - kb * depth(P, ql, i)) * dt + 0.5 * bup * dt * dt
+    dl = (sl - kb * depth(P, qh, i)) * dt + 0.5 * blo * dt * dt
+    nsh = sh + bup * dt + kb * _in_buffers(P, i, ql, qh + max(dh, 0.0), max(dh, 0.0))
+    nsl = sl + blo * dt - kb * _in_buffers(P, i, ql + min(dl, 0.0), qh, -min(dl, 0.0))
+    vmax = P[P_VMAX[i]]
+    ok = ok and sh + bup * dt - kb * depth(P, ql, i) <= vmax and sl + blo * dt - kb * depth(P, qh, i) >= -vmax
+    amax = _smax(-c * (sl - ns) / dt, Alo, Ahi)
+    amin = _smin(-c * (sh + ns) / dt, Alo, Ahi)
+    mv = max(abs(amax + E), abs(amin - E)) * dt
+    return ok, nql, nqh, nsl, nsh, max(abs(dh), abs(dl)), mv
+
+
+@njit(cache=True, inline="always")
+def _speed(P, ql, qh, sl, sh, i):
+    kb = P[P_KBUF] / P[P_DT]
+    return max(abs(sh - kb * depth(P, ql, i)), abs(sl - kb * depth(P, qh, i)))
+
+
+@njit(cache=True)
+def plan_step(P, b, lag, mq1, mq2, mv1, mv2, mg):
+    """One step of both joints' boxes ``b`` (``ql1, qh1, sl1, sh1, ql2, qh2, sl2, sh2``,
+    updated in place). ``lag``: β_r's input is a measurement one step old, off the true state
+    by the noise plus the last step's motion ``(mq, mv)``. Returns ``(ok, mq1, mq2, mv1, mv2)``,
+    the motion over this step."""
+    dt = P[P_DT]
+    c = P[P_CBRAKE]
+    kb = P[P_KBUF] / dt
+    nq1 = P[P_NQ] + (mq1 if lag else 0.0)
+    nq2 = P[P_NQ] + (mq2 if lag else 0.0)
+    nv1 = P[P_NDQ] + (mv1 if lag else 0.0)
+    nv2 = P[P_NDQ] + (mv2 if lag else 0.0)
+    ns1 = nv1 + kb * nq1
+    ns2 = nv2 + kb * nq2
+    # β_r's braking box over every measurement the input error allows
+    V1 = _speed(P, b[0], b[1], b[2], b[3], 0) + nv1
+    V2 = _speed(P, b[4], b[5], b[6], b[7], 1) + nv2
+    llo, lhi = braking_scale(P, b[0] - nq1, b[1] + nq1, b[4] - nq2, b[5] + nq2, V1, V2)
+    if llo <= 0.0:
+        return False, 0.0, 0.0, 0.0, 0.0
+    lhi = min(lhi, P[P_TLUP])
+    A1l, A1h = llo * P[P_TACC1], lhi * P[P_TACC1]
+    A2l, A2h = llo * P[P_TACC2], lhi * P[P_TACC2]
+    al1 = max(abs(_smax(-c * (b[2] - ns1) / dt, A1l, A1h)), abs(_smin(-c * (b[3] + ns1) / dt, A1l, A1h)))
+    al2 = max(abs(_smax(-c * (b[6] - ns2) / dt, A2l, A2h)), abs(_smin(-c * (b[7] + ns2) / dt, A2l, A2h)))
+    dok, E1, E2 = beta_disturbance(P, al1, al2, max(V1, V2), nq1, nq2, nv1, nv2)
+    if not dok:
+        return False, 0.0, 0.0, 0.0, 0.0
+    ok1, b[0], b[1], b[2], b[3], m1, w1 = tube_map(P, 0, b[0], b[1], b[2], b[3], ns1, E1, A1l, A1h, mg)
+    ok2, b[4], b[5], b[6], b[7], m2, w2 = tube_map(P, 1, b[4], b[5], b[6], b[7], ns2, E2, A2l, A2h, mg)
+    return ok1 and ok2, m1, m2, w1, w2
+
+
+@njit(cache=True, inline="always")
+def _terminal(P, b, lag, mq1, mq2, mv1, mv2, mg):
+    """Do both joints' boxes lie in their terminal sets (and, one step late, their last
+    motion within what the terminal sets were verified for)?"""
+    for i in range(2):
+        S = P[P_TSL[i]] if lag else P[P_TS[i]]
+        k = 4 * i
+        if not (b[k] >= P[P_QMIN[i]] + mg and b[k + 1] <= P[P_QMAX[i]] - mg
+                and b[k + 2] >= -S and b[k + 3] <= S):
+            return False
+    if lag:
+        return mq1 <= P[P_TMQ[0]] and mq2 <= P[P_TMQ[1]] and mv1 <= P[P_TMV[0]] and mv2 <= P[P_TMV[1]]
+    return True
+
+
+@njit(cache=True)
+def tube_plan(P, ql1, qh1, vl1, vh1, ql2, qh2, vl2, vh2, lag, mq1, mq2, mv1, mv2, slack):
+    """Is every path from the box of true states ``q ∈ [ql, qh]``, ``v ∈ [vl, vh]`` safe under
+    β_r, for every plant of the box and every measurement? Returns ``(safe, steps)``.
+
+    ``lag``: the master applies every torque one step late, ``(mq, mv)`` the largest motion
+    over the step that led to the box. Safe: every step stays inside (``slack`` [rad] more
+    than the grid margin) and both boxes reach their terminal sets within ``P_HSTEPS``.
+    """
+    if P[P_TOK] == 0.0:
+        return False, 0
+    kb = P[P_KBUF] / P[P_DT]
+    mg0 = P[P_MGRID]
+    mg = mg0 + slack
+    b = np.empty(8)
+    b[0], b[1] = ql1, qh1
+    b[2], b[3] = vl1 + kb * depth(P, ql1, 0), vh1 + kb * depth(P, qh1, 0)
+    b[4], b[5] = ql2, qh2
+    b[6], b[7] = vl2 + kb * depth(P, ql2, 1), vh2 + kb * depth(P, qh2, 1)
+    for j in range(int(P[P_HSTEPS])):
+        if _terminal(P, b, lag, mq1, mq2, mv1, mv2, mg0):
+            return True, j
+        ok, mq1, mq2, mv1, mv2 = plan_step(P, b, lag, mq1, mq2, mv1, mv2, mg)
+        if not ok:
+            return False, j + 1
+    return False, int(P[P_HSTEPS])
+
+
+@njit(cache=True, inline="always")
+def _path_bound(P, a1, a2, V, rq1, rq2, rv1, rv2, x1, x2):
+    """:func:`enclose_step`'s bound on the true path's acceleration minus the model path's,
+    assuming it is at most ``x`` over the step (model accelerations ``|a|`` at the start)."""
+    dt = P[P_DT]
+    W = V + (max(a1, a2) + max(x1, x2)) * dt
+    # the model's acceleration along either path stays within this of its start
+    d1, d2 = _torque_error(P, W * dt + rq1, W * dt + rq2, (a1 + x1) * dt + rv1, (a2 + x2) * dt + rv2,
+                           a1, a2, W)
+    s1, s2 = _accel_error(P, d1, d2, 1.0)
+    e1, e2 = _dev(P, a1 + s1, a2 + s2, W)
+    d1, d2 = _torque_error(P, rq1 + rv1 * dt + 0.5 * x1 * dt * dt, rq2 + rv2 * dt + 0.5 * x2 * dt * dt,
+                           rv1 + x1 * dt, rv2 + x2 * dt, a1 + s1, a2 + s2, W)
+    g1, g2 = _accel_error(P, d1, d2, 1.0)
+    return e1 + g1, e2 + g2
+
+
+@njit(cache=True)
+def enclose_step(P, q1, q2, v1, v2, rq1, rq2, rv1, rv2, t1, t2):
+    """The box of true states one held step of torque ``t`` leads to, from any true state
+    within ``(rq, rv)`` of ``(q, v)``, on any plant of the box.
+
+    Returns ``(ok, n1, n2, w1, w2, RQ1, RQ2, RV1, RV2, lo1, hi1, lo2, hi2)``: the model's end
+    state from the centre, the radii around it, and each joint's position range over the
+    step widened by its radius. ``ok`` is False when the bootstrap of the path error fails
+    (a disturbance too large for a step).
+    """
+    dt = P[P_DT]
+    n1, n2, w1, w2, lo1, hi1, lo2, hi2 = zoh_step(P, q1, q2, v1, v2, t1, t2, dt, int(P[P_NSUB]))
+    a1, a2 = forward(P, q1, q2, v1, v2, t1, t2)
+    a1 = abs(a1)
+    a2 = abs(a2)
+    V = max(abs(v1) + rv1, abs(v2) + rv2)
+    # the true path against the model's from the centre: accelerations differ by the plant's
+    # deviation plus the model's sensitivity to the path error (the model's own acceleration
+    # moving over the step is followed by the integration); a bound x with F(x) ≤ x (F:
+    # that sum for a path error grown at x) bounds it over the whole step
+    x1, x2 = _path_bound(P, a1, a2, V, rq1, rq2, rv1, rv2, 0.0, 0.0)
+    ok = False
+    for _ in range(4):
+        x1 = 2.0 * x1 + 1e-12
+        x2 = 2.0 * x2 + 1e-12
+        f1, f2 = _path_bound(P, a1, a2, V, rq1, rq2, rv1, rv2, x1, x2)
+        if f1 <= x1 and f2 <= x2:
+            ok = True
+            break
+    RQ1 = rq1 + rv1 * dt + 0.5 * x1 * dt * dt
+    RQ2 = rq2 + rv2 * dt + 0.5 * x2 * dt * dt
+    RV1 = rv1 + x1 * dt
+    RV2 = rv2 + x2 * dt
+    return ok, n1, n2, w1, w2, RQ1, RQ2, RV1, RV2, lo1 - RQ1, hi1 + RQ1, lo2 - RQ2, hi2 + RQ2
+
+
+@njit(cache=True)
+def _step_then_plan(P, q1, q2, v1, v2, rq1, rq2, rv1, rv2, t1, t2, lag, slack):
+    """The held step of ``t`` from the box around ``(q, v)``, inside the limits, then the
+    tube plan from the box it leads to."""
+    mg = P[P_MGRID] + slack
+    ok, n1, n2, w1, w2, R1, R2, S1, S2, lo1, hi1, lo2, hi2 = enclose_step(
+        P, q1, q2, v1, v2, rq1, rq2, rv1, rv2, t1, t2)
+    if not (ok and lo1 >= P[P_QMIN[0]] + mg and hi1 <= P[P_QMAX[0]] - mg
+            and lo2 >= P[P_QMIN[1]] + mg and hi2 <= P[P_QMAX[1]] - mg
+            and abs(w1) + S1 <= P[P_VMAX1] and abs(w2) + S2 <= P[P_VMAX2]):
+        return False
+    # the largest motion over the step, for β_r's one-step-old input after it
+    mq1 = abs(n1 - q1) + R1 + rq1
+    mq2 = abs(n2 - q2) + R2 + rq2
+    mv1 = abs(w1 - v1) + S1 + rv1
+    mv2 = abs(w2 - v2) + S2 + rv2
+    safe, _ = tube_plan(P, n1 - R1, n1 + R1, w1 - S1, w1 + S1, n2 - R2, n2 + R2, w2 - S2, w2 + S2,
+                        lag, mq1, mq2, mv1, mv2, slack)
+    return safe
+
+
+@njit(cache=True)
+def tube_accept(P, q1, q2, v1, v2, t1, t2, xj, timing, slack):
+    """Is holding ``t`` certified for every plant of the box and every true state within the
+    noise of the measured ``(q, v)``? ``timing`` as in :func:`guard.search.accept`; ``xj``
+    holds the centre (0–3) and radii (4–7) of the box the pending torque leads to."""
+    nq = P[P_NQ]
+    nv = P[P_NDQ]
+    if timing != 2 and not _step_then_plan(P, q1, q2, v1, v2, nq, nq, nv, nv, t1, t2, False, slack):
+        return False
+    if timing != 0 and not _step_then_plan(P, xj[0], xj[1], xj[2], xj[3], xj[4], xj[5], xj[6], xj[7],
+                                           t1, t2, True, slack):
+        return False
+    return True
+
+
+# ----------------------------------------------------------------------------- build time
+
+
+def _grid_sup(values: np.ndarray) -> float:
+    """Supremum of a smooth function sampled on a fine grid: the largest sample plus twice
+    the largest change between neighbours (a sampled sup, padded; not an interval proof)."""
+    v = np.asarray(values, dtype=float)
+    return float(v.max() + 2.0 * np.abs(np.diff(v, axis=0)).max()) if v.size > 1 else float(v.max())
+
+
+def _minv(P, c2):
+    a, b, d = P[P_A], P[P_B], P[P_D]
+    m11 = a + 2 * b * c2
+    m12 = d + b * c2
+    det = m11 * d - m12 * m12
+    return d / det, -m12 / det, m11 / det
+
+
+def _coefficients(P, arm, radii, devpad: float) -> dict:
+    """The uniform deviation coefficients of :func:`_dev` (sup over every posture)."""
+    q2 = np.linspace(P[P_QMIN2], P[P_QMAX2], 1441)
+    q1 = np.linspace(P[P_QMIN1], P[P_QMAX1], 181)
+    c2, s2 = np.cos(q2), np.sin(q2)
+    i11, i12, i22 = _minv(P, c2)
+    g = arm.g
+    m1, m2, l1, lc1, lc2 = arm.m1, arm.m2, arm.l1, arm.lc1, arm.lc2
+    # ∂(a, b, d, g1/g, g2/g)/∂p_k for m1, m2, l1, lc1, lc2, I1, I2
+    parts = ((lc1 * lc1, 0.0, 0.0, lc1, 0.0),
+             (l1 * l1 + lc2 * lc2, l1 * lc2, lc2 * lc2, l1, lc2),
+             (2 * m2 * l1, m2 * lc2, 0.0, m2, 0.0),
+             (2 * m1 * lc1, 0.0, 0.0, m1, 0.0),
+             (2 * m2 * lc2, m2 * l1, 2 * m2 * lc2, 0.0, m2),
+             (1.0, 0.0, 0.0, 0.0, 0.0),
+             (1.0, 0.0, 1.0, 0.0, 0.0))
+    acc = {k: np.zeros((2, q2.size)) for k in ("a1", "a2", "cor")}
+    grav = np.zeros((2, q1.size, q2.size))
+    C1 = np.cos(q1)[:, None]
+    C12 = np.cos(q1[:, None] + q2[None, :])
+    for r, (da, db, dd, dg1, dg2) in zip(radii, parts):
+        if r == 0.0:
+            continue
+        # torque per unit a1, a2, Coriolis products (|2 v1 v2 + v2²| ≤ 3V², v1² ≤ V²), gravity
+        cols = {"a1": (da + 2 * db * c2, db * c2 + dd), "a2": (db * c2 + dd, dd)}
+        for key, (w1, w2) in cols.items():
+            acc[key][0] += r * np.abs(i11 * w1 + i12 * w2)
+            acc[key][1] += r * np.abs(i12 * w1 + i22 * w2)
+        for w1, w2, scale in ((-db * s2, 0 * s2, 3.0), (0 * s2, db * s2, 1.0)):
+            acc["cor"][0] += r * scale * np.abs(i11 * w1 + i12 * w2)
+            acc["cor"][1] += r * scale * np.abs(i12 * w1 + i22 * w2)
+        gw1 = g * (dg1 * C1 + dg2 * C12)
+        gw2 = g * dg2 * C12
+        grav[0] += r * np.abs(i11[None, :] * gw1 + i12[None, :] * gw2)
+        grav[1] += r * np.abs(i12[None, :] * gw1 + i22[None, :] * gw2)
+    out = {}
+    for j in range(2):
+        out[f"a1_{j}"] = devpad * _grid_sup(acc["a1"][j])
+        out[f"a2_{j}"] = devpad * _grid_sup(acc["a2"][j])
+        out[f"cor_{j}"] = devpad * _grid_sup(acc["cor"][j])
+        gj = grav[j]
+        out[f"g_{j}"] = devpad * float(gj.max() + 2.0 * max(np.abs(np.diff(gj, axis=0)).max(initial=0.0),
+                                                             np.abs(np.diff(gj, axis=1)).max(initial=0.0)))
+    out["minv"] = tuple(_grid_sup(np.abs(x)) for x in (i11, i12, i22))
+    # the largest |M| entries and gravity torques over every posture, for the braking box
+    out["m11"] = _grid_sup(np.abs(P[P_A] + 2 * P[P_B] * c2))
+    out["m12"] = _grid_sup(np.abs(P[P_D] + P[P_B] * c2))
+    G1 = P[P_G1] * C1 + P[P_G2] * C12
+    G2 = P[P_G2] * C12
+    # sampled on the grid, plus the gravity gradient times a grid cell
+    cell = q1[1] - q1[0] + q2[1] - q2[0]
+    out["G1"] = float(np.abs(G1).max() + (abs(P[P_G1]) + 2 * abs(P[P_G2])) * cell)
+    out["G2"] = float(np.abs(G2).max() + 2 * abs(P[P_G2]) * cell)
+    return out
+
+
+def _verify(P, lag: bool, S, mq, mv) -> tuple[bool, np.ndarray, tuple]:
+    """One :func:`plan_step` of the whole terminal set; True when it maps into itself."""
+    mg = P[P_MGRID]
+    b = np.array([P[P_QMIN1] + mg, P[P_QMAX1] - mg, -S[0], S[0],
+                  P[P_QMIN2] + mg, P[P_QMAX2] - mg, -S[1], S[1]])
+    ok, m1, m2, w1, w2 = plan_step(P, b, lag, mq[0], mq[1], mv[0], mv[1], mg)
+    inside = (ok and b[2] >= -S[0] and b[3] <= S[0] and b[6] >= -S[1] and b[7] <= S[1]
+              and b[0] >= P[P_QMIN1] + mg and b[1] <= P[P_QMAX1] - mg
+              and b[4] >= P[P_QMIN2] + mg and b[5] <= P[P_QMAX2] - mg)
+    if lag:
+        inside = inside and m1 <= mq[0] and m2 <= mq[1] and w1 <= mv[0] and w2 <= mv[1]
+    return inside, b, (m1, m2, w1, w2)
+
+
+def _terminal_set(P, lag: bool):
+    """The least ``S`` (and motion bounds) whose terminal set maps into itself, by iterating
+    the map on the set; None when it does not settle."""
+    S = np.array([1e-9, 1e-9])
+    mq = np.zeros(2)
+    mv = np.zeros(2)
+    vmax = np.array([P[P_VMAX1], P[P_VMAX2]])
+    for _ in range(400):
+        _, b, mot = _verify(P, lag, S, mq, mv)
+        newS = np.maximum(np.abs(b[[2, 6]]), np.abs(b[[3, 7]]))
+        newm = np.array(mot[:2]), np.array(mot[2:])
+        if not np.all(np.isfinite(newS)) or np.any(newS > vmax):
+            return None
+        if np.all(newS <= S) and (not lag or (np.all(newm[0] <= mq) and np.all(newm[1] <= mv))):
+            break
+        S = np.maximum(S, newS)
+        mq, mv = np.maximum(mq, newm[0]), np.maximum(mv, newm[1])
+    # a margin over the fixed point, then the proof: one step of the whole set
+    S, mq, mv = S * 1.02 + 1e-12, mq * 1.02 + 1e-15, mv * 1.02 + 1e-15
+    ok, _, _ = _verify(P, lag, S, mq, mv)
+    return (S, mq, mv) if ok else None
+
+
+def _buffers(P, E1, E2):
+    """``(score, κ δt, Y, gs, lag)``: the buffer depths ``Y`` (and feedback) of the shallowest
+    buffers whose terminal sets verify in both worlds, with those sets; None (and the worst-
+    case rollout's own buffers kept) when none does. ``E`` scales the depths tried."""
+    dt = P[P_DT]
+    kept = P[P_KBUF], P[P_BUF[0]], P[P_BUF[1]]
+    mg = P[P_MGRID]
+    span = np.array([P[P_QMAX1] - P[P_QMIN1], P[P_QMAX2] - P[P_QMIN2]]) - 2 * mg
+    best = None
+    for kd in KAPPAS:
+        P[P_KBUF] = kd
+        base = (np.array([E1, E2]) * dt * dt
+                + P[P_CBRAKE] * (P[P_NDQ] + kd / dt * P[P_NQ]) * dt) / kd
+        for k in range(60):
+            Y = base * 2.0 ** (k / 3.0)
+            if np.any(2.5 * Y > span):
+                break
+            P[P_BUF[0]], P[P_BUF[1]] = mg + Y
+            gs = _terminal_set(P, False)
+            if gs is None:
+                continue
+            lg = _terminal_set(P, True)
+            if lg is None:
+                continue
+            score = float(np.max(Y / span))
+            if best is None or score < best[0]:
+                best = (score, kd, Y, gs, lg)
+            break
+    if best is None:
+        P[P_KBUF], P[P_BUF[0]], P[P_BUF[1]] = kept
+    return best
+
+
+def fill_tube(P: np.ndarray, arm, radii, devpad: float, fm: float) -> None:
+    """Write the robust certificate's fields of ``P`` (``P_T*``, ``P_KBUF``, ``P_BUF*``).
+
+    ``radii``: the box's radius in m1, m2, l1, lc1, lc2, I1, I2; ``devpad`` the factor on the
+    first-order deviation; ``fm`` the factor from the model's ``|M⁻¹|`` to a plant's.
+    Leaves ``P_TOK = 0`` (no robust action certified) when the torque limits cannot brake at
+    every posture, or no buffer depth gives terminal sets that verify.
+    """
+    co = _coefficients(P, arm, radii, devpad)
+    P[P_TR11], P[P_TR12] = co["a1_0"], co["a2_0"]
+    P[P_TR21], P[P_TR22] = co["a1_1"], co["a2_1"]
+    P[P_TC1], P[P_TC2] = co["cor_0"], co["cor_1"]
+    P[P_TG1], P[P_TG2] = co["g_0"], co["g_1"]
+    P[P_TMI11], P[P_TMI12], P[P_TMI22] = co["minv"]
+    P[P_TFM] = fm
+    P[P_TOK] = 0.0
+    # the shape of β_r's braking box: each joint's reach at rest over every posture
+    slack1 = P[P_TMAX1] - co["G1"]
+    slack2 = P[P_TMAX2] - co["G2"]
+    if slack1 <= 0 or slack2 <= 0:
+        return
+    P[P_TACC1], P[P_TACC2] = slack1 / co["m11"], slack2 / abs(P[P_D])
+    # the largest scale any state allows (the rest posture of least inertia)
+    q2 = np.linspace(P[P_QMIN2], P[P_QMAX2], 361)
+    P[P_TLUP] = max(braking_scale(P, 0.0, 0.0, x, x, 0.0, 0.0)[1] for x in q2) * 1.01
+    dt = P[P_DT]
+    # the disturbance at full braking and speed, a step's motion as input error: where even
+    # that has no self-consistent bound no plan can be certified
+    A = np.array([P[P_TACC1], P[P_TACC2]]) * P[P_TLUP]
+    vcap = max(P[P_VMAX1], P[P_VMAX2]) + P[P_NDQ]
+    mq = vcap * dt + A * dt * dt
+    mv = A * dt
+    dok, E1, E2 = beta_disturbance(P, A[0], A[1], vcap, P[P_NQ] + mq[0], P[P_NQ] + mq[1],
+                                   P[P_NDQ] + mv[0], P[P_NDQ] + mv[1])
+    P[P_TEMAX1], P[P_TEMAX2] = E1, E2
+    best = _buffers(P, E1, E2)
+    if best is None:
+        return
+    _, kd, Y, gs, lg = best
+    P[P_KBUF] = kd
+    P[P_BUF[0]], P[P_BUF[1]] = P[P_MGRID] + Y
+    P[P_TS[0]], P[P_TS[1]] = gs[0]
+    P[P_TSL[0]], P[P_TSL[1]] = lg[0]
+    P[P_TMQ[0]], P[P_TMQ[1]] = lg[1]
+    P[P_TMV[0]], P[P_TMV[1]] = lg[2]
+    P[P_TOK] = 1.0

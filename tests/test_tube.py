@@ -1,0 +1,205 @@
+"""The robust certificate's tube (guard/tube.py, docs/design.md §11).
+
+Every claim the tube makes is checked against the true plant, integrated on its own:
+
+- β_r's torque is within the torque limits at every state within the limits, unclipped;
+- the candidate step's enclosure holds the true next state of sampled plants of the box,
+  true states in the noise box, and torques;
+- the tube of a plan holds every sampled true path (plants of the box, corners included;
+  uniform and extreme noise), with β_r acting on measurements, at once and one step late;
+- the terminal sets map into themselves on sampled states;
+- where the build cannot verify a terminal set, the tube certifies nothing (and the guard
+  says which certificate it runs on).
+"""
+import itertools
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from guard import PAPER_ARM, PAPER_HIGH, PAPER_LOW, GuardParams, IntervalGuard
+from guard import layout as L
+from guard import tube as T
+from guard.dynamics import zoh_step
+from guard.guard import param_vector
+
+NAMES = ("m1", "m2", "lc1", "lc2", "I1", "I2")
+
+CASES = [  # (limits, dt, declared): each verifies its terminal sets
+    (PAPER_HIGH, 0.001, dict(noise_q=1e-4, noise_dq=1e-3)),
+    (PAPER_LOW, 0.002, dict(noise_q=1e-4, noise_dq=1e-3)),
+    (PAPER_HIGH, 0.001, dict(param_uncertainty=0.02)),
+    (PAPER_HIGH, 0.002, dict(param_uncertainty=0.02, noise_q=5e-5, noise_dq=5e-4)),
+]
+
+
+def _plants(arm, u, rng, n):
+    """Corners of the ±u box over NAMES (all when u > 0) and ``n`` plants inside it."""
+    if u == 0.0:
+        return [arm]
+    out = [replace(arm, **{k: getattr(arm, k) * f for k, f in zip(NAMES, s)})
+           for s in itertools.product((1 - u, 1 + u), repeat=len(NAMES))]
+    for _ in range(n):
+        out.append(replace(arm, **{k: getattr(arm, k) * (1 + rng.uniform(-u, u)) for k in NAMES}))
+    return out
+
+
+def _true_vectors(lim, dt, declared, rng, n=4):
+    u = declared.get("param_uncertainty", 0.0)
+    return [param_vector(a, lim, dt) for a in _plants(PAPER_ARM, u, rng, n)]
+
+
+def _noise(P, rng, extreme):
+    nq, nv = P[L.P_NQ], P[L.P_NDQ]
+    if extreme:
+        return (rng.choice((-1.0, 1.0), 2) * nq, rng.choice((-1.0, 1.0), 2) * nv)
+    return rng.uniform(-nq, nq, 2), rng.uniform(-nv, nv, 2)
+
+
+@pytest.fixture(params=range(len(CASES)), ids=lambda i: f"case{i}")
+def case(request):
+    lim, dt, declared = CASES[request.param]
+    P = param_vector(PAPER_ARM, lim, dt, GuardParams(**declared))
+    assert P[L.P_TOK] == 1.0, "this case's terminal sets should verify"
+    return lim, dt, declared, P
+
+
+def test_braking_torque_is_within_the_limits_unclipped(case):
+    lim, dt, declared, P = case
+    rng = np.random.default_rng(0)
+    from guard.dynamics import bias, mass_matrix
+    for _ in range(3000):
+        q = rng.uniform(lim.q_min, lim.q_max)
+        v = rng.uniform(-1, 1, 2) * np.array(lim.v_max)
+        lam, _ = T.braking_scale(P, q[0], q[0], q[1], q[1], abs(v[0]), abs(v[1]))
+        if lam <= 0:
+            continue
+        a1 = T.tube_accel(P, q[0], v[0], 0, lam)
+        a2 = T.tube_accel(P, q[1], v[1], 1, lam)
+        m11, m12, m22 = mass_matrix(P, q[1])
+        h1, h2 = bias(P, q[0], q[1], v[0], v[1])
+        assert abs(m11 * a1 + m12 * a2 + h1) <= lim.tau_max[0] * (1 + 1e-9)
+        assert abs(m12 * a1 + m22 * a2 + h2) <= lim.tau_max[1] * (1 + 1e-9)
+
+
+def test_step_enclosure_holds_the_true_next_state(case):
+    lim, dt, declared, P = case
+    rng = np.random.default_rng(1)
+    nsub = int(P[L.P_NSUB])
+    nq, nv = P[L.P_NQ], P[L.P_NDQ]
+    plants = _true_vectors(lim, dt, declared, rng)
+    worst = 0.0
+    for _ in range(400):
+        q = rng.uniform(np.array(lim.q_min) * 0.8, np.array(lim.q_max) * 0.8)
+        v = rng.uniform(-0.9, 0.9, 2) * np.array(lim.v_max)
+        t = rng.uniform(-1, 1, 2) * np.array(lim.tau_max)
+        ok, n1, n2, w1, w2, R1, R2, S1, S2, lo1, hi1, lo2, hi2 = T.enclose_step(
+            P, q[0], q[1], v[0], v[1], nq, nq, nv, nv, t[0], t[1])
+        assert ok
+        for Pt in plants:
+            x = q + rng.uniform(-nq, nq, 2) if nq else q
+            y = v + rng.uniform(-nv, nv, 2) if nv else v
+            z = zoh_step(Pt, x[0], x[1], y[0], y[1], t[0], t[1], dt, 4 * nsub)
+            r = max(abs(z[0] - n1) / R1, abs(z[1] - n2) / R2, abs(z[2] - w1) / S1, abs(z[3] - w2) / S2)
+            worst = max(worst, r)
+            assert lo1 <= z[4] and z[5] <= hi1 and lo2 <= z[6] and z[7] <= hi2
+    assert worst <= 1.0, f"true next state {worst:.3f} radii from the centre"
+
+
+def _in(b, q, v, P):
+    kb = P[L.P_KBUF] / P[L.P_DT]
+    s1 = v[0] + kb * T.depth(P, q[0], 0)
+    s2 = v[1] + kb * T.depth(P, q[1], 1)
+    tol = 1e-12
+    return (b[0] - tol <= q[0] <= b[1] + tol and b[2] - tol <= s1 <= b[3] + tol
+            and b[4] - tol <= q[1] <= b[5] + tol and b[6] - tol <= s2 <= b[7] + tol)
+
+
+@pytest.mark.parametrize("lag", [False, True], ids=["at-once", "one-step-late"])
+def test_the_tube_holds_every_sampled_true_path(case, lag):
+    lim, dt, declared, P = case
+    rng = np.random.default_rng(2 + lag)
+    nsub = int(P[L.P_NSUB])
+    kb = P[L.P_KBUF] / dt
+    plants = _true_vectors(lim, dt, declared, rng, n=2)
+    checked = 0
+    for trial in range(12):
+        # a start box, moving toward a limit, that the tube certifies
+        q0 = rng.uniform(np.array(lim.q_min) * 0.5, np.array(lim.q_max) * 0.5)
+        v0 = rng.uniform(-0.5, 0.5, 2) * np.array(lim.v_max)
+        rq, rv = 2 * P[L.P_NQ] + 1e-5, 2 * P[L.P_NDQ] + 1e-4
+        mq, mv = abs(v0) * dt + 1e-5, np.full(2, 0.05)
+        ok, steps = T.tube_plan(P, q0[0] - rq, q0[0] + rq, v0[0] - rv, v0[0] + rv,
+                                q0[1] - rq, q0[1] + rq, v0[1] - rv, v0[1] + rv,
+                                lag, mq[0], mq[1], mv[0], mv[1], 0.0)
+        if not ok:
+            continue
+        boxes = []
+        b = np.array([q0[0] - rq, q0[0] + rq, v0[0] - rv, v0[0] + rv,
+                      q0[1] - rq, q0[1] + rq, v0[1] - rv, v0[1] + rv])
+        b[2] += kb * T.depth(P, b[0], 0)
+        b[3] += kb * T.depth(P, b[1], 0)
+        b[6] += kb * T.depth(P, b[4], 1)
+        b[7] += kb * T.depth(P, b[5], 1)
+        m = list(mq) + list(mv)
+        for _ in range(steps + 50):
+            boxes.append(b.copy())
+            if T._terminal(P, b, lag, *m, P[L.P_MGRID]):
+                break
+            good, *m = T.plan_step(P, b, lag, *m, P[L.P_MGRID])
+            assert good
+        S = [P[L.P_TSL1], P[L.P_TSL2]] if lag else [P[L.P_TS1], P[L.P_TS2]]
+        for Pt in plants:
+            for extreme in (False, True):
+                q = q0 + rng.uniform(-rq, rq, 2)
+                v = v0 + rng.uniform(-rv, rv, 2)
+                # one step late: the first torque was computed a step's motion earlier
+                prev = (q - rng.uniform(-1, 1, 2) * (mq - 1e-5) * 0.5, v - rng.uniform(-1, 1, 2) * mv * 0.5)
+                for j in range(len(boxes) + 200):
+                    if j < len(boxes):
+                        assert _in(boxes[j], q, v, P), f"trial {trial} step {j}: outside the tube"
+                        checked += 1
+                    else:  # in the terminal set for ever
+                        box = [lim.q_min[0] + P[L.P_MGRID], lim.q_max[0] - P[L.P_MGRID], -S[0], S[0],
+                               lim.q_min[1] + P[L.P_MGRID], lim.q_max[1] - P[L.P_MGRID], -S[1], S[1]]
+                        assert _in(box, q, v, P), f"trial {trial} step {j}: left the terminal set"
+                    src = prev if lag else (q, v)
+                    nq_, nv_ = _noise(P, rng, extreme)
+                    t = T.tube_torque(P, src[0][0] + nq_[0], src[0][1] + nq_[1],
+                                      src[1][0] + nv_[0], src[1][1] + nv_[1])
+                    prev = (q, v)
+                    z = zoh_step(Pt, q[0], q[1], v[0], v[1], t[0], t[1], dt, nsub)
+                    q, v = np.array(z[:2]), np.array(z[2:4])
+    assert checked > 1000, "too few paths were checked"
+
+
+def test_terminal_sets_map_into_themselves_on_samples(case):
+    lim, dt, declared, P = case
+    rng = np.random.default_rng(4)
+    nsub = int(P[L.P_NSUB])
+    kb = P[L.P_KBUF] / dt
+    mg = P[L.P_MGRID]
+    plants = _true_vectors(lim, dt, declared, rng, n=2)
+    S = np.array([P[L.P_TS1], P[L.P_TS2]])
+    for _ in range(3000):
+        q = rng.uniform(np.array(lim.q_min) + mg, np.array(lim.q_max) - mg)
+        s = rng.uniform(-S, S)
+        v = s - kb * np.array([T.depth(P, q[0], 0), T.depth(P, q[1], 1)])
+        nq_, nv_ = _noise(P, rng, rng.random() < 0.5)
+        t = T.tube_torque(P, q[0] + nq_[0], q[1] + nq_[1], v[0] + nv_[0], v[1] + nv_[1])
+        Pt = plants[rng.integers(len(plants))]
+        z = zoh_step(Pt, q[0], q[1], v[0], v[1], t[0], t[1], dt, nsub)
+        box = [lim.q_min[0] + mg, lim.q_max[0] - mg, -S[0], S[0], lim.q_min[1] + mg, lim.q_max[1] - mg, -S[1], S[1]]
+        assert _in(box, z[:2], z[2:4], P)
+
+
+def test_too_large_a_box_certifies_nothing_and_says_so():
+    # ±10 % on the paper arm: the deviation bound takes back nearly all of the braking
+    P = param_vector(PAPER_ARM, PAPER_HIGH, 0.001, GuardParams(param_uncertainty=0.1))
+    assert P[L.P_TOK] == 0.0
+    assert not T.tube_plan(P, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, False, 0, 0, 0, 0, 0.0)[0]
+    g = IntervalGuard(PAPER_ARM, PAPER_HIGH, 0.001, GuardParams(param_uncertainty=0.1))
+    assert g.certificate == "worst-case rollout"
+    g = IntervalGuard(PAPER_ARM, PAPER_HIGH, 0.001, GuardParams(noise_q=1e-4, noise_dq=1e-3))
+    assert g.certificate == "tube"
+    assert IntervalGuard(PAPER_ARM, PAPER_HIGH, 0.001).certificate == "exact"
