@@ -518,6 +518,20 @@ def _section_robust(page: _Page, robust: dict | None, safety: list = ()) -> None
                   + ". The cause is an open soundness gap of the robust plan for two coupled "
                   "joints (docs/design.md §11); the scenarios are in "
                   "`robust_violations.toml` and `attack_robust_scenarios.toml`.")
+    totals = {}
+    for e in declared:
+        for kind, d in e.get("per_certificate", {}).items():
+            t = totals.setdefault(kind, [0, 0, 0])
+            t[0] += d["n"]
+            t[1] += d["violations"]
+            t[2] += d["fallback_steps"]
+    if totals:
+        page.para("By the certificate the guard ran on (`IntervalGuard.certificate`): the *tube* "
+                  "encloses every path of every plant of the declared box and is proven up to its "
+                  "sampled bounds; the *worst-case rollout* is what the guard falls back on where "
+                  "the declared box admits no tube, and is not proven. " + "; ".join(
+                      f"{kind}: {n} runs, {v} with a violation, {f} mode-2 steps"
+                      for kind, (n, v, f) in sorted(totals.items())) + ".")
     page.para(f"Written by `benchmarks/robust.py` at commit {robust['commit']}: the plant a "
               "corner of the ±10 % box when parameters are declared, noise |n_q| ≤ 1e-4 rad, "
               "|n_dq| ≤ 1e-3 rad/s when noise is (uniform under Gauss–Seidel, worst-case under "
@@ -526,13 +540,15 @@ def _section_robust(page: _Page, robust: dict | None, safety: list = ()) -> None
     cost = [r for r in rows if r["dt"] == 0.001 and r["master"] == "gauss-seidel"]
     page.heading(3, "What each declaration costs at δt = 1 ms (Gauss–Seidel)")
     page.grid([{"scenario": r["scenario"], "declared": r["declared"],
+                 "certificate": r.get("certificate", "?"),
                  "max viol [rad]": f"{r['max_violation_rad']:.1e}",
                  "excess RMS [rad]": f"{r['excess_rms_rad']:.2e}", "mode 2": r["fallbacks"],
                  "p50 [µs]": f"{r['step_us_p50']:.0f}", "p99 [µs]": f"{r['step_us_p99']:.0f}"}
                 for r in cost])
     page.heading(3, "Safety at every control period")
     page.grid([{"scenario": r["scenario"], "δt [ms]": f"{r['dt'] * 1e3:g}",
-                 "declared": r["declared"], "master": r["master"], "noise": r["noise"],
+                 "declared": r["declared"], "certificate": r.get("certificate", "?"),
+                 "master": r["master"], "noise": r["noise"],
                  "max viol [rad]": f"{r['max_violation_rad']:.1e}",
                  "min clearance [rad]": f"{r['min_clearance_rad']:.1e}", "mode 2": r["fallbacks"]}
                 for r in rows if not (r["dt"] == 0.001 and r["master"] == "gauss-seidel")])

@@ -49,6 +49,7 @@ def one(task):
                   noise=Noise(kind, nq, nv))
     m = tr.metrics()
     return {"scenario": name, "dt": dt, "declared": declared, "master": master, "noise": kind,
+            "certificate": g.certificate,
             "max_violation_rad": m.max_violation_rad, "min_clearance_rad": m.min_clearance_rad,
             "fallbacks": m.fallbacks, "steps": len(tr.step_us), "excess_rms_rad": m.excess_rms_rad,
             "step_us_p50": float(np.percentile(tr.step_us, 50)),

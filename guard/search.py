@@ -43,6 +43,9 @@ from .layout import (P_BUDGET, P_DT, P_EPS, P_KP, P_KV, P_LSITER, P_MGRID, P_MHA
                      P_REFINE, P_ROLLOUT, P_TMAX, P_TMAX1, P_TMAX2, P_VMAX, P_VMAX1, P_VMAX2,
                      R_DDQ1, R_DDQ2, R_DQ1, R_DQ2, R_Q1, R_Q2, R_QN1, R_QN2)
 
+#: A new action's tube plan starts this many noise bounds wider (:func:`guard.tube.tube_accept`).
+TUBE_GROW = 2.0
+
 MODE_NOMINAL, MODE_RESCHEDULED, MODE_FALLBACK, MODE_BAD_INPUT = 0, 1, 2, 3
 #: One-step deviation bounds a new action's next state is moved toward the limits before
 #: its plan is checked, under declared uncertainty (:func:`guard.robust.strict_shift`).
@@ -293,7 +296,7 @@ def accept(P, q1, q2, dq1, dq2, t1, t2, xj, bj, timing, strict=True):
     sl = P[P_MSLACK] if strict else 0.0
     if _tube_on(P):
         # declared uncertainty with a verified tube: every path of every plant (§11)
-        return tube_accept(P, q1, q2, dq1, dq2, t1, t2, xj, timing, sl)
+        return tube_accept(P, q1, q2, dq1, dq2, t1, t2, xj, timing, sl, TUBE_GROW if strict else 0.0)
     # With declared uncertainty (§11) the step starts from the worst true state; a new
     # action's plan starts two measurement errors and STRICT_SHIFT one-step deviation bounds
     # further still (strict_shift), so that the next step's re-planned backup (from a

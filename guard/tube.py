@@ -390,9 +390,11 @@ def enclose_step(P, q1, q2, v1, v2, rq1, rq2, rv1, rv2, t1, t2):
 
 
 @njit(cache=True)
-def _step_then_plan(P, q1, q2, v1, v2, rq1, rq2, rv1, rv2, t1, t2, lag, slack):
+def _step_then_plan(P, q1, q2, v1, v2, rq1, rq2, rv1, rv2, t1, t2, lag, slack, grow):
     """The held step of ``t`` from the box around ``(q, v)``, inside the limits, then the
-    tube plan from the box it leads to."""
+    tube plan from the box it leads to, grown by ``grow`` noise bounds (a new action's
+    margin: the next step's measured box then lies in the box certified, so the plan re-made
+    there, with the torque β_r gives at the measurement, tends to pass too)."""
     mg = P[P_MGRID] + slack
     ok, n1, n2, w1, w2, R1, R2, S1, S2, lo1, hi1, lo2, hi2 = enclose_step(
         P, q1, q2, v1, v2, rq1, rq2, rv1, rv2, t1, t2)
@@ -405,22 +407,28 @@ def _step_then_plan(P, q1, q2, v1, v2, rq1, rq2, rv1, rv2, t1, t2, lag, slack):
     mq2 = abs(n2 - q2) + R2 + rq2
     mv1 = abs(w1 - v1) + S1 + rv1
     mv2 = abs(w2 - v2) + S2 + rv2
+    R1 += grow * P[P_NQ]
+    R2 += grow * P[P_NQ]
+    S1 += grow * P[P_NDQ]
+    S2 += grow * P[P_NDQ]
     safe, _ = tube_plan(P, n1 - R1, n1 + R1, w1 - S1, w1 + S1, n2 - R2, n2 + R2, w2 - S2, w2 + S2,
                         lag, mq1, mq2, mv1, mv2, slack)
     return safe
 
 
 @njit(cache=True)
-def tube_accept(P, q1, q2, v1, v2, t1, t2, xj, timing, slack):
+def tube_accept(P, q1, q2, v1, v2, t1, t2, xj, timing, slack, grow):
     """Is holding ``t`` certified for every plant of the box and every true state within the
     noise of the measured ``(q, v)``? ``timing`` as in :func:`guard.search.accept`; ``xj``
-    holds the centre (0–3) and radii (4–7) of the box the pending torque leads to."""
+    holds the centre (0–3) and radii (4–7) of the box the pending torque leads to; ``grow``
+    as in :func:`_step_then_plan`."""
     nq = P[P_NQ]
     nv = P[P_NDQ]
-    if timing != 2 and not _step_then_plan(P, q1, q2, v1, v2, nq, nq, nv, nv, t1, t2, False, slack):
+    if timing != 2 and not _step_then_plan(P, q1, q2, v1, v2, nq, nq, nv, nv, t1, t2, False, slack,
+                                           grow):
         return False
     if timing != 0 and not _step_then_plan(P, xj[0], xj[1], xj[2], xj[3], xj[4], xj[5], xj[6], xj[7],
-                                           t1, t2, True, slack):
+                                           t1, t2, True, slack, grow):
         return False
     return True
 
