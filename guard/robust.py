@@ -130,7 +130,7 @@ def fill_robust(P: np.ndarray, arm: ArmParams, params: GuardParams) -> None:
         # not be evaluated there
         P[P_VDRIFT[i]] = 1.25 * drift_speed(P, dr)
     radii = [P[f] for f in (P_RM1, P_RM2, P_RL1, P_RLC1, P_RLC2, P_RI1, P_RI2)]
-    fill_tube(P, arm, radii, P[P_DEVPAD], 1.0 + P[P_DEVPAD] * _rel_spread(P))
+    fill_tube(P, arm, radii, P[P_DEVPAD], 1.0 + P[P_DEVPAD] * _rel_spread(P), params.delay_steps)
 
 
 @njit(cache=True, inline="always")

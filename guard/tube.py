@@ -544,10 +544,10 @@ def _terminal_set(P, lag: bool):
     return (S, mq, mv) if ok else None
 
 
-def _buffers(P, E1, E2):
+def _buffers(P, lag):
     """``(score, κ δt, Y, gs, lag)``: the buffer depths ``Y`` (and feedback) of the shallowest
-    buffers whose terminal sets verify in both worlds, with those sets; None (and the worst-
-    case rollout's own buffers kept) when none does. ``E`` scales the depths tried."""
+    buffers whose terminal sets verify in both worlds (only at once unless ``lag``), with
+    those sets; None (and the worst-case rollout's own buffers kept) when none does."""
     dt = P[P_DT]
     kept = P[P_KBUF], P[P_BUF[0]], P[P_BUF[1]]
     mg = P[P_MGRID]
@@ -555,17 +555,17 @@ def _buffers(P, E1, E2):
     best = None
     for kd in KAPPAS:
         P[P_KBUF] = kd
-        base = (np.array([E1, E2]) * dt * dt
-                + P[P_CBRAKE] * (P[P_NDQ] + kd / dt * P[P_NQ]) * dt) / kd
-        for k in range(60):
-            Y = base * 2.0 ** (k / 3.0)
+        # depths from a micro-radian-scale start up to 40 % of the range, doubling
+        base = (P[P_CBRAKE] * (P[P_NDQ] + kd / dt * P[P_NQ]) * dt + 1e-7) / kd * np.ones(2)
+        for k in range(40):
+            Y = base * 2.0 ** k
             if np.any(2.5 * Y > span):
                 break
             P[P_BUF[0]], P[P_BUF[1]] = mg + Y
             gs = _terminal_set(P, False)
             if gs is None:
                 continue
-            lg = _terminal_set(P, True)
+            lg = _terminal_set(P, True) if lag else gs
             if lg is None:
                 continue
             score = float(np.max(Y / span))
@@ -577,14 +577,20 @@ def _buffers(P, E1, E2):
     return best
 
 
-def fill_tube(P: np.ndarray, arm, radii, devpad: float, fm: float) -> None:
+def fill_tube(P: np.ndarray, arm, radii, devpad: float, fm: float, delay_steps: int = -1) -> None:
     """Write the robust certificate's fields of ``P`` (``P_T*``, ``P_KBUF``, ``P_BUF*``).
 
     ``radii``: the box's radius in m1, m2, l1, lc1, lc2, I1, I2; ``devpad`` the factor on the
-    first-order deviation; ``fm`` the factor from the model's ``|M⁻¹|`` to a plant's.
+    first-order deviation; ``fm`` the factor from the model's ``|M⁻¹|`` to a plant's;
+    ``delay_steps`` the guard's (:class:`guard.params.GuardParams`): the one-step-late world
+    is verified only when the ordering is unknown (−1), and a declared delay (≥ 1), whose
+    prediction the tube does not enclose, gets no tube.
     Leaves ``P_TOK = 0`` (no robust action certified) when the torque limits cannot brake at
     every posture, or no buffer depth gives terminal sets that verify.
     """
+    P[P_TOK] = 0.0
+    if delay_steps > 0:
+        return
     co = _coefficients(P, arm, radii, devpad)
     P[P_TR11], P[P_TR12] = co["a1_0"], co["a2_0"]
     P[P_TR21], P[P_TR22] = co["a1_1"], co["a2_1"]
@@ -612,7 +618,7 @@ def fill_tube(P: np.ndarray, arm, radii, devpad: float, fm: float) -> None:
     dok, E1, E2 = beta_disturbance(P, A[0], A[1], vcap, P[P_NQ] + mq[0], P[P_NQ] + mq[1],
                                    P[P_NDQ] + mv[0], P[P_NDQ] + mv[1])
     P[P_TEMAX1], P[P_TEMAX2] = E1, E2
-    best = _buffers(P, E1, E2)
+    best = _buffers(P, delay_steps < 0)
     if best is None:
         return
     _, kd, Y, gs, lg = best
