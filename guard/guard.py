@@ -15,7 +15,7 @@ from .dynamics import forward, posture_grid, zoh_step
 from .params import ArmParams, GuardParams, Limits
 from .backup import backup_torque, recovered, recovery_torque
 from .robust import fill_robust, model_deviation
-from .search import computed_torque, guard_step
+from .search import MODE_FALLBACK, computed_torque, guard_step
 
 #: Said when the declared uncertainty admits no tube (docs/design.md §11).
 UNPROVEN = ("the declared uncertainty admits no tube at this dt (guard.tube): the guard runs on "
@@ -143,10 +143,12 @@ def validate_inputs(q, dq, limits: Limits, tol: float = POSITION_TOLERANCE) -> s
     return ""
 
 
-def classify_inputs(q, dq, limits: Limits, noise_q: float = 0.0) -> tuple[str, str]:
+def classify_inputs(q, dq, limits: Limits, noise_q: float = 0.0,
+                    noise_dq: float = 0.0) -> tuple[str, str]:
     """``(kind, reason)`` of a measured state for the interval guard: ``"ok"``; ``"recover"``
     (mode 4) when a position is beyond a limit by more than the noise bound, so the true
-    arm is outside, or a speed beyond ``v_max`` (1 % tolerance); ``"bad"`` (mode 3) when a
+    arm is outside, or a speed beyond ``v_max`` by more than its noise bound (and a 1 %
+    tolerance: a certified true state may be measured that fast); ``"bad"`` (mode 3) when a
     value is not finite or physically impossible (:data:`IMPOSSIBLE_POSITION`,
     :data:`IMPOSSIBLE_SPEED`)."""
     vals = [*q, *dq]
@@ -163,7 +165,7 @@ def classify_inputs(q, dq, limits: Limits, noise_q: float = 0.0) -> tuple[str, s
         if over > noise_q and kind == "ok":
             kind, why = "recover", (f"q{i + 1}={q[i]:.6g} rad beyond "
                                     f"[{limits.q_min[i]:.6g}, {limits.q_max[i]:.6g}]")
-        if abs(dq[i]) > limits.v_max[i] * (1 + SPEED_TOLERANCE) and kind == "ok":
+        if abs(dq[i]) > limits.v_max[i] * (1 + SPEED_TOLERANCE) + noise_dq and kind == "ok":
             kind, why = "recover", f"dq{i + 1}={dq[i]:.6g} rad/s beyond ±{limits.v_max[i]:.6g}"
     return kind, why
 
@@ -290,6 +292,8 @@ class IntervalGuard:
         self._x_prev = None
         self.timing = 1 if self.params.delay_steps < 0 else 0
         self._recovering = False
+        # the last step was certified, or continued a certified plan (guard_kernel)
+        self._chained = False
         self._r = np.zeros(L.R_SIZE)
 
     def warmup(self) -> None:
@@ -333,17 +337,20 @@ class IntervalGuard:
         """
         use_tn = tau_nom is not None
         tn1, tn2 = tau_nom if use_tn else (0.0, 0.0)
-        kind, why = classify_inputs((q1, q2), (v1, v2), self.limits, self.params.noise_q)
+        kind, why = classify_inputs((q1, q2), (v1, v2), self.limits, self.params.noise_q,
+                                    self.params.noise_dq)
         if kind != "bad" and not (math.isfinite(tn1) and math.isfinite(tn2)
                                   and all(map(math.isfinite, r))):
             kind, why = "bad", "non-finite reference or nominal torque"
         if kind == "bad":
+            self._chained = False
             t1, t2 = self._safe_output((q1, q2), (v1, v2))
             return t1, t2, int(Mode.BAD_INPUT), 0, t1, t2, float("nan"), why
         if kind == "ok" and self._recovering and not recovered(self.P, q1, q2):
             kind, why = "recover", "recovering: not yet back inside the recovery margin"
         self._recovering = kind == "recover"
         if kind == "recover":
+            self._chained = False
             t0 = time.perf_counter_ns()
             t1, t2 = recovery_torque(self.P, q1, q2, v1, v2)
             decide = (time.perf_counter_ns() - t0) * 1e-3
@@ -363,8 +370,10 @@ class IntervalGuard:
                 shift += self.dt
         t0 = time.perf_counter_ns()
         t1, t2, mode, boxes, raw1, raw2 = guard_step(self.P, q1, q2, v1, v2, r, tn1, tn2,
-                                                     use_tn, shift, *self._last, self.timing)
+                                                     use_tn, shift, *self._last, self.timing,
+                                                     self._chained)
         decide = (time.perf_counter_ns() - t0) * 1e-3
+        self._chained = mode != MODE_FALLBACK or self._chained
         self._remember(q1, q2, v1, v2, t1, t2)
         if self._pending:
             self._pending = self._pending[1:] + [(t1, t2)]
@@ -375,7 +384,8 @@ class IntervalGuard:
         return {"pending": [list(p) for p in self._pending], "last": list(self._last),
                 "last2": list(self._last2),
                 "x_prev": None if self._x_prev is None else list(self._x_prev),
-                "timing": int(self.timing), "recovering": bool(self._recovering)}
+                "timing": int(self.timing), "recovering": bool(self._recovering),
+                "chained": bool(self._chained)}
 
     def restore(self, mem: dict) -> None:
         """Inverse of :meth:`memory`; ``ValueError`` names what is malformed."""
@@ -386,7 +396,7 @@ class IntervalGuard:
             return tuple(float(x) for x in v)
         if not isinstance(mem, dict):
             raise ValueError(f"guard memory: expected a mapping, got {type(mem).__name__}")
-        unknown = set(mem) - {"pending", "last", "last2", "x_prev", "timing", "recovering"}
+        unknown = set(mem) - {"pending", "last", "last2", "x_prev", "timing", "recovering", "chained"}
         if unknown:
             raise ValueError(f"guard memory: unknown field(s) {sorted(unknown)}")
         pending = mem.get("pending", [])
@@ -405,8 +415,12 @@ class IntervalGuard:
         rec = mem.get("recovering", False)
         if not isinstance(rec, bool):
             raise ValueError(f"guard memory: recovering must be true or false, got {rec!r}")
+        chained = mem.get("chained", False)
+        if not isinstance(chained, bool):
+            raise ValueError(f"guard memory: chained must be true or false, got {chained!r}")
         self._pending, self._last, self._last2 = new_pending, last, last2
         self._x_prev, self.timing, self._recovering = x_prev, int(timing), rec
+        self._chained = chained
 
     def _remember(self, q1, q2, v1, v2, t1, t2) -> None:
         self._last2 = self._last

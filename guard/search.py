@@ -352,8 +352,10 @@ def jacobi_world(P, s, pu1, pu2, timing):
         # the box of true states the pending torque leads to, from the measured box
         nq = P[P_NQ]
         nv = P[P_NDQ]
-        _, xj[0], xj[1], xj[2], xj[3], xj[4], xj[5], xj[6], xj[7], _, _, _, _ = enclose_step(
+        ok, xj[0], xj[1], xj[2], xj[3], xj[4], xj[5], xj[6], xj[7], _, _, _, _ = enclose_step(
             P, s.q1, s.q2, s.dq1, s.dq2, nq, nq, nv, nv, pu1, pu2)
+        if not ok:
+            xj[4] = np.inf
     elif timing != 0 and P[P_ROLLOUT] != 0.0:
         x1, x2, x3, x4 = noise_shift(P, s.q1, s.q2, s.dq1, s.dq2, 1.0)
         zj = worst_step(P, x1, x2, x3, x4, pu1, pu2, False)
@@ -554,12 +556,13 @@ def _foil_ray(P, s, ray):
 
 
 @njit(cache=True)
-def guard_kernel(P, q1, q2, dq1, dq2, tn1, tn2, qn1, qn2, pu1, pu2, timing):
+def guard_kernel(P, q1, q2, dq1, dq2, tn1, tn2, qn1, qn2, pu1, pu2, timing, chained=False):
     """One guard step. ``tn`` is the nominal torque [N·m] (unclipped), ``qn`` the reference
     position at ``t + δt`` [rad] (used by the paper's objective, eq 30), ``pu`` the torque
     the guard output at the previous step [N·m] (what a Jacobi master applies now),
     ``timing`` the master's ordering as far as known: 0 torque applied at once, 2 one step
-    late, 1 unknown (certify both).
+    late, 1 unknown (certify both); ``chained``: the last step was certified, or continued a
+    certified plan (under a tube the fallback then continues it).
 
     Returns ``(tau1, tau2, mode, boxes, w1, w2)``.
     """
@@ -607,8 +610,9 @@ def guard_kernel(P, q1, q2, dq1, dq2, tn1, tn2, qn1, qn2, pu1, pu2, timing):
         return (_clip(bt1, -P[P_TMAX1], P[P_TMAX1]), _clip(bt2, -P[P_TMAX2], P[P_TMAX2]),
                 MODE_RESCHEDULED, boxes, bw1, bw2)
     # Fallback (mode 2): no torque is certified now. With a verified tube β_r continues the
-    # plan the last certified step covered; otherwise the least overshoot the plans predict.
-    if _tube_on(P):
+    # plan the last certified step covered; with no such plan (a start outside the tube's
+    # set), or no tube, the least overshoot the plans predict.
+    if _tube_on(P) and chained:
         t1, t2 = tube_torque(P, q1, q2, dq1, dq2)
     else:
         t1, t2 = fallback_torque(P, q1, q2, dq1, dq2)
@@ -746,7 +750,7 @@ def _refine(P, s, cq, cv, g1, g2, b1, b2, boxes):
 
 
 @njit(cache=True)
-def guard_step(P, q1, q2, dq1, dq2, r, tn1, tn2, use_tn, shift, pu1, pu2, timing):
+def guard_step(P, q1, q2, dq1, dq2, r, tn1, tn2, use_tn, shift, pu1, pu2, timing, chained=False):
     """Clamp the measurement, form the nominal torque, run :func:`guard_kernel`.
 
     ``r`` holds the reference at t (fields :data:`guard.layout.REF_FIELDS`);
@@ -772,7 +776,7 @@ def guard_step(P, q1, q2, dq1, dq2, r, tn1, tn2, use_tn, shift, pu1, pu2, timing
                                    r[R_DQ1] + r[R_DDQ1] * s, r[R_DQ2] + r[R_DDQ2] * s,
                                    r[R_DDQ1], r[R_DDQ2])
     t1, t2, mode, boxes, _, _ = guard_kernel(P, q1, q2, dq1, dq2, tn1, tn2, qn1, qn2,
-                                             pu1, pu2, timing)
+                                             pu1, pu2, timing, chained)
     if mode == MODE_NOMINAL:
         return t1, t2, mode, boxes, tn1, tn2
     return t1, t2, mode, boxes, t1, t2

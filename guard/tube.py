@@ -341,11 +341,15 @@ def _path_bound(P, a1, a2, V, rq1, rq2, rv1, rv2, x1, x2):
     """:func:`enclose_step`'s bound on the true path's acceleration minus the model path's,
     assuming it is at most ``x`` over the step (model accelerations ``|a|`` at the start)."""
     dt = P[P_DT]
-    W = V + (max(a1, a2) + max(x1, x2)) * dt
-    # the model's acceleration along either path stays within this of its start
-    d1, d2 = _torque_error(P, W * dt + rq1, W * dt + rq2, (a1 + x1) * dt + rv1, (a2 + x2) * dt + rv2,
-                           a1, a2, W)
-    s1, s2 = _accel_error(P, d1, d2, 1.0)
+    # the model's acceleration along either path stays within s of its start; s enters the
+    # path's own motion, so it is made self-consistent like x (two passes from s = x)
+    s1 = x1
+    s2 = x2
+    for _ in range(2):
+        W = V + (max(a1 + s1, a2 + s2) + max(x1, x2)) * dt
+        d1, d2 = _torque_error(P, W * dt + rq1, W * dt + rq2, (a1 + s1 + x1) * dt + rv1,
+                               (a2 + s2 + x2) * dt + rv2, a1, a2, W)
+        s1, s2 = _accel_error(P, d1, d2, 1.0)
     e1, e2 = _dev(P, a1 + s1, a2 + s2, W)
     d1, d2 = _torque_error(P, rq1 + rv1 * dt + 0.5 * x1 * dt * dt, rq2 + rv2 * dt + 0.5 * x2 * dt * dt,
                            rv1 + x1 * dt, rv2 + x2 * dt, a1 + s1, a2 + s2, W)
@@ -427,8 +431,9 @@ def tube_accept(P, q1, q2, v1, v2, t1, t2, xj, timing, slack, grow):
     if timing != 2 and not _step_then_plan(P, q1, q2, v1, v2, nq, nq, nv, nv, t1, t2, False, slack,
                                            grow):
         return False
-    if timing != 0 and not _step_then_plan(P, xj[0], xj[1], xj[2], xj[3], xj[4], xj[5], xj[6], xj[7],
-                                           t1, t2, True, slack, grow):
+    # a pending step whose enclosure did not close (xj's radii infinite) certifies nothing
+    if timing != 0 and not (math.isfinite(xj[4]) and _step_then_plan(
+            P, xj[0], xj[1], xj[2], xj[3], xj[4], xj[5], xj[6], xj[7], t1, t2, True, slack, grow)):
         return False
     return True
 
@@ -609,13 +614,12 @@ def fill_tube(P: np.ndarray, arm, radii, devpad: float, fm: float, delay_steps: 
     q2 = np.linspace(P[P_QMIN2], P[P_QMAX2], 361)
     P[P_TLUP] = max(braking_scale(P, 0.0, 0.0, x, x, 0.0, 0.0)[1] for x in q2) * 1.01
     dt = P[P_DT]
-    # the disturbance at full braking and speed, a step's motion as input error: where even
-    # that has no self-consistent bound no plan can be certified
+    # the disturbance at full braking and speed, a step's motion as input error (reported)
     A = np.array([P[P_TACC1], P[P_TACC2]]) * P[P_TLUP]
     vcap = max(P[P_VMAX1], P[P_VMAX2]) + P[P_NDQ]
     mq = vcap * dt + A * dt * dt
     mv = A * dt
-    dok, E1, E2 = beta_disturbance(P, A[0], A[1], vcap, P[P_NQ] + mq[0], P[P_NQ] + mq[1],
+    _, E1, E2 = beta_disturbance(P, A[0], A[1], vcap, P[P_NQ] + mq[0], P[P_NQ] + mq[1],
                                    P[P_NDQ] + mv[0], P[P_NDQ] + mv[1])
     P[P_TEMAX1], P[P_TEMAX2] = E1, E2
     best = _buffers(P, delay_steps < 0)

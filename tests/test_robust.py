@@ -248,6 +248,17 @@ def test_known_robust_violations_are_still_open(name):
     assert run(_violator(name), "interval").metrics.max_violation_rad == 0.0
 
 
+def test_a_start_outside_the_tube_brakes_with_the_coupled_fallback():
+    """random-202-18 starts where no tube plan exists (joint 2 at 0.95 rad/s with 0.14 N·m):
+    until a step is certified the fallback is the coupled braking, not β_r, whose plan no
+    certified step stands behind (violated by 0.047 rad with β_r)."""
+    from bench.runner import run
+    tr = run(_violator("random-202-18"), "interval").trace
+    assert tr.metrics().max_violation_rad == 0.0
+    modes = np.asarray(tr.mode)
+    assert modes[0] == 2 and (modes == 1).any()
+
+
 def test_the_tube_closes_the_noise_violation():
     """random-202-31 violated by 0.134 rad under the worst-case rollout; with noise declared
     its arm admits a tube, and the tube's guard keeps it inside."""

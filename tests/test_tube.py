@@ -203,3 +203,20 @@ def test_too_large_a_box_certifies_nothing_and_says_so():
     g = IntervalGuard(PAPER_ARM, PAPER_HIGH, 0.001, GuardParams(noise_q=1e-4, noise_dq=1e-3))
     assert g.certificate == "tube"
     assert IntervalGuard(PAPER_ARM, PAPER_HIGH, 0.001).certificate == "exact"
+
+
+def test_a_speed_measured_within_the_noise_of_the_limit_is_not_recovery():
+    # a certified true speed at v_max may be measured noise_dq faster: β_r, not recovery
+    from guard.guard import classify_inputs
+    lim = PAPER_HIGH
+    v = lim.v_max[0] * 1.01 + 0.03
+    assert classify_inputs((0.0, 0.0), (v, 0.0), lim, 1e-4, 0.04)[0] == "ok"
+    assert classify_inputs((0.0, 0.0), (v + 0.02, 0.0), lim, 1e-4, 0.04)[0] == "recover"
+
+
+def test_inertia_bounds_widen_the_plant_factor():
+    # declared on I2 alone, a plant's |M⁻¹| exceeds the model's: the factor must see it
+    P = param_vector(PAPER_ARM, PAPER_HIGH, 0.001, GuardParams(noise_q=1e-4, noise_dq=1e-3,
+                                                               I2_min=PAPER_ARM.I2 * 0.8,
+                                                               I2_max=PAPER_ARM.I2 * 1.2))
+    assert P[L.P_TFM] > 1.0
