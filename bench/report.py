@@ -510,14 +510,6 @@ def _section_robust(page: _Page, robust: dict | None, safety: list = ()) -> None
     page.heading(2, "Declared uncertainty (robust guard, paper scenarios)")
     declared = [e for e in safety if "--uncertainty" in e["label"] or "--noise" in e["label"]]
     bad = [e for e in declared if e["violations"]]
-    if bad:
-        page.para("Not yet safe on randomized scenarios: with declared uncertainty the "
-                  "guard violated a limit in " + "; ".join(
-                      f"`{e['label']}`: {e['violations']} of {e.get('n', e.get('tried'))} "
-                      f"(worst {-e['min_clearance_rad']:.2g} rad)" for e in bad)
-                  + ". The cause is an open soundness gap of the robust plan for two coupled "
-                  "joints (docs/design.md §11); the scenarios are in "
-                  "`robust_violations.toml` and `attack_robust_scenarios.toml`.")
     totals = {}
     for e in declared:
         for kind, d in e.get("per_certificate", {}).items():
@@ -525,11 +517,23 @@ def _section_robust(page: _Page, robust: dict | None, safety: list = ()) -> None
             t[0] += d["n"]
             t[1] += d["violations"]
             t[2] += d["fallback_steps"]
+    if bad:
+        tube_bad = totals.get("tube", [0, 0, 0])[1]
+        page.para("Not yet safe on randomized scenarios: with declared uncertainty the "
+                  "guard violated a limit in " + "; ".join(
+                      f"`{e['label']}`: {e['violations']} of {e.get('n', e.get('tried'))} "
+                      f"(worst {-e['min_clearance_rad']:.2g} rad)" for e in bad)
+                  + (". None of these runs rested on a tube: they ran on the worst-case "
+                     "rollout, which the guard falls back on (with a warning) where the declared "
+                     "box admits no tube, and whose plan for two coupled joints is not proven "
+                     if not tube_bad else ". Some rested on a tube: a bug in the tube ")
+                  + "(docs/design.md §11); the scenarios are in `robust_violations.toml` and "
+                  "`attack_robust_scenarios.toml`.")
     if totals:
-        page.para("By the certificate the guard ran on (`IntervalGuard.certificate`): the *tube* "
-                  "encloses every path of every plant of the declared box and is proven up to its "
-                  "sampled bounds; the *worst-case rollout* is what the guard falls back on where "
-                  "the declared box admits no tube, and is not proven. " + "; ".join(
+        page.para("By the certificate the guard ran on (`IntervalGuard.certificate`; sweeps that "
+                  "record it): the `tube` encloses every path of every plant of the declared box "
+                  "and is proven up to its sampled bounds; the `worst-case rollout` is not "
+                  "proven. " + "; ".join(
                       f"{kind}: {n} runs, {v} with a violation, {f} mode-2 steps"
                       for kind, (n, v, f) in sorted(totals.items())) + ".")
     page.para(f"Written by `benchmarks/robust.py` at commit {robust['commit']}: the plant a "
