@@ -88,8 +88,6 @@ PARAM_FIELDS = (
     ("TMI12", "largest |M⁻¹|₁₂ [1/(kg·m²)]"),
     ("TMI22", "largest |M⁻¹|₂₂ [1/(kg·m²)]"),
     ("TFM", "factor from the model's |M⁻¹| to any plant's of the box [-]"),
-    ("TEMAX1", "disturbance of joint 1 at full braking and speed [rad/s²] (reported, not used)"),
-    ("TEMAX2", "disturbance of joint 2 at full braking and speed [rad/s²]"),
     ("TS1", "terminal |s| bound of joint 1, Gauss–Seidel world [rad/s]"),
     ("TS2", "terminal |s| bound of joint 2, Gauss–Seidel world [rad/s]"),
     ("TSL1", "terminal |s| bound of joint 1, one-step-late world [rad/s]"),
@@ -113,7 +111,7 @@ P_SIZE = len(PARAM_FIELDS)
  P_RM1, P_RM2, P_RL1, P_RLC1, P_RLC2, P_RI1, P_RI2, P_DEVPAD,
  P_NQ, P_NDQ, P_KBUF, P_BUF1, P_BUF2, P_VDRIFT1, P_VDRIFT2,
  P_TOK, P_TACC1, P_TACC2, P_TLUP, P_TR11, P_TR12, P_TR21, P_TR22, P_TC1, P_TC2, P_TG1, P_TG2,
- P_TMI11, P_TMI12, P_TMI22, P_TFM, P_TEMAX1, P_TEMAX2,
+ P_TMI11, P_TMI12, P_TMI22, P_TFM,
  P_TS1, P_TS2, P_TSL1, P_TSL2, P_TMQ1, P_TMQ2, P_TMV1, P_TMV2) = range(P_SIZE)
 
 #: Per-joint fields as pairs, indexed by joint (0 or 1).
@@ -124,9 +122,6 @@ P_TMAX = (P_TMAX1, P_TMAX2)
 P_BUF = (P_BUF1, P_BUF2)
 P_VDRIFT = (P_VDRIFT1, P_VDRIFT2)
 P_TACC = (P_TACC1, P_TACC2)
-P_TC = (P_TC1, P_TC2)
-P_TG = (P_TG1, P_TG2)
-P_TEMAX = (P_TEMAX1, P_TEMAX2)
 P_TS = (P_TS1, P_TS2)
 P_TSL = (P_TSL1, P_TSL2)
 P_TMQ = (P_TMQ1, P_TMQ2)

@@ -345,7 +345,9 @@ def _accept_at(P, s, t1, t2, xj, bj, timing, strict=True):
 def jacobi_world(P, s, pu1, pu2, timing):
     """Where the pending torque ``pu`` takes the arm (``xj``: q1, q2, dq1, dq2) and what the
     backup would output there (``bj``, the first torque of the lagged plan): what a master
-    applying every torque one step late makes of the next step. Zeros when not needed."""
+    applying every torque one step late makes of the next step. Zeros when not needed.
+    Under a tube ``xj`` is the enclosure of that step, its centre then its radii (4–7;
+    radius infinite when the enclosure did not close) and ``bj`` is unused."""
     xj = np.zeros(8)
     bj = np.zeros(2)
     if timing != 0 and _tube_on(P):

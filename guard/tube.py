@@ -42,7 +42,7 @@ from .dynamics import bias, forward, mass_matrix, zoh_step
 from .interval import icos, isin
 from .layout import (P_A, P_B, P_BUF, P_D, P_TLUP, P_CBRAKE, P_DT, P_G1, P_G2, P_HSTEPS, P_KBUF, P_MGRID, P_NDQ,
                      P_NQ, P_NSUB, P_QMAX, P_QMAX1, P_QMAX2, P_QMIN, P_QMIN1, P_QMIN2, P_TACC, P_TACC1, P_TACC2, P_TC1, P_TC2,
-                     P_TEMAX1, P_TEMAX2, P_TFM, P_TG1, P_TG2, P_TMI11, P_TMI12,
+                     P_TFM, P_TG1, P_TG2, P_TMI11, P_TMI12,
                      P_TMI22, P_TMQ, P_TMV, P_TOK, P_TR11, P_TR12, P_TR21, P_TR22, P_TS,
                      P_TSL, P_TMAX1, P_TMAX2, P_VMAX, P_VMAX1, P_VMAX2)
 
@@ -603,7 +603,6 @@ def fill_tube(P: np.ndarray, arm, radii, devpad: float, fm: float, delay_steps: 
     P[P_TG1], P[P_TG2] = co["g_0"], co["g_1"]
     P[P_TMI11], P[P_TMI12], P[P_TMI22] = co["minv"]
     P[P_TFM] = fm
-    P[P_TOK] = 0.0
     # the shape of β_r's braking box: each joint's reach at rest over every posture
     slack1 = P[P_TMAX1] - co["G1"]
     slack2 = P[P_TMAX2] - co["G2"]
@@ -613,15 +612,6 @@ def fill_tube(P: np.ndarray, arm, radii, devpad: float, fm: float, delay_steps: 
     # the largest scale any state allows (the rest posture of least inertia)
     q2 = np.linspace(P[P_QMIN2], P[P_QMAX2], 361)
     P[P_TLUP] = max(braking_scale(P, 0.0, 0.0, x, x, 0.0, 0.0)[1] for x in q2) * 1.01
-    dt = P[P_DT]
-    # the disturbance at full braking and speed, a step's motion as input error (reported)
-    A = np.array([P[P_TACC1], P[P_TACC2]]) * P[P_TLUP]
-    vcap = max(P[P_VMAX1], P[P_VMAX2]) + P[P_NDQ]
-    mq = vcap * dt + A * dt * dt
-    mv = A * dt
-    _, E1, E2 = beta_disturbance(P, A[0], A[1], vcap, P[P_NQ] + mq[0], P[P_NQ] + mq[1],
-                                   P[P_NDQ] + mv[0], P[P_NDQ] + mv[1])
-    P[P_TEMAX1], P[P_TEMAX2] = E1, E2
     best = _buffers(P, delay_steps < 0)
     if best is None:
         return
