@@ -301,12 +301,23 @@ class IntervalGuard:
         q = np.array(self.limits.q_min) * 0.5 + np.array(self.limits.q_max) * 0.5
         r = np.zeros(L.R_SIZE)
         r[L.R_Q1], r[L.R_Q2] = r[L.R_QN1], r[L.R_QN2] = q
+        # Every argument is passed with the type :meth:`step_raw` passes (an omitted default
+        # is a signature of its own): a specialization first met in the loop costs a ~50 ms
+        # load from the cache, or a compile, inside a step.
+        P = self.P
         for timing in (0, 1, 2):
-            guard_step(self.P, q[0], q[1], 0.0, 0.0, r, 0.0, 0.0, False, 0.0, 0.0, 0.0, timing)
-            guard_step(self.P, self.limits.q_max[0] - 1e-3, q[1], 0.5, 0.0, r, 1e3, 0.0, True,
-                       0.0, 0.0, 0.0, timing)
-        backup_torque(self.P, q[0], q[1], 0.0, 0.0)
-        zoh_step(self.P, q[0], q[1], 0.0, 0.0, 0.0, 0.0, self.dt, 2)
+            for chained in (False, True):
+                guard_step(P, q[0], q[1], 0.0, 0.0, r, 0.0, 0.0, False, 0.0, 0.0, 0.0, timing,
+                           chained)
+                guard_step(P, self.limits.q_max[0] - 1e-3, q[1], 0.5, 0.0, r, 1e3, 0.0, True,
+                           0.0, 0.0, 0.0, timing, chained)
+        backup_torque(P, q[0], q[1], 0.0, 0.0)
+        recovered(P, q[0], q[1])
+        recovery_torque(P, q[0], q[1], 0.0, 0.0)
+        zoh_step(P, q[0], q[1], 0.0, 0.0, 0.0, 0.0, self.dt, int(P[L.P_NSUB]))
+        a = forward(P, q[0], q[1], 0.0, 0.0, 0.0, 0.0)
+        model_deviation(P, q[0], q[1], 0.0, 0.0, *a)
+        computed_torque(P, q[0], q[1], 0.0, 0.0, q[0], q[1], 0.0, 0.0, 0.0, 0.0)
 
     def nominal(self, q, dq, ref: Reference) -> tuple[float, float]:
         """Computed-torque law (eq 4) on the guard's model [N·m]."""

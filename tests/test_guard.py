@@ -198,3 +198,36 @@ def test_fast_path_equals_the_record_api():
     assert a.memory() == b.memory()
     t1, t2, mode, *_, note = b.step_raw(math.nan, 0.0, 0.0, 0.0, r)
     assert mode == 3 and "non-finite" in note and (t1, t2) == (0.0, 0.0)
+
+
+@pytest.mark.parametrize("params", [None, GuardParams(noise_q=1e-4, noise_dq=1e-3),
+                                    GuardParams(param_uncertainty=0.05)],
+                         ids=["exact", "noise", "params"])
+def test_warmup_covers_every_specialization(params):
+    """After ``warmup()`` no step meets a numba signature it has not loaded: a new one costs
+    a cache load (~50 ms) or a compile inside a step (a real-time host misses its deadline)."""
+    import importlib
+    import warnings
+
+    from numba.core.registry import CPUDispatcher
+
+    mods = [importlib.import_module(f"guard.{m}")
+            for m in ("search", "backup", "robust", "tube", "dynamics", "certificate", "guard")]
+
+    def signatures():
+        return {(m.__name__, k): len(v.signatures) for m in mods for k, v in vars(m).items()
+                if isinstance(v, CPUDispatcher)}
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        g = IntervalGuard(PAPER_ARM, PAPER_HIGH, 2e-3, params)
+    g.warmup()
+    ref = PaperReference()
+    q0, dq0, _ = ref(0.0)
+    # the guard alone: the plant's own kernels are not the guard's business
+    plant = Plant(PAPER_ARM, PAPER_HIGH, q0, dq0)
+    plant.tip()
+    before = signatures()
+    simulate(g, plant, ref, 2e-3, 0.6, delay_steps=1)
+    new = {k: (before.get(k, 0), n) for k, n in signatures().items() if n != before.get(k, 0)}
+    assert not new, f"specializations met after warmup: {new}"
