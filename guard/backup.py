@@ -53,19 +53,19 @@ def pick_accel(m11, m12, m22, h1, h2, tm1, tm2, blo, bhi, wlo, whi, tgt):
     × ``wlo_i`` + above ``bhi_i`` × ``whi_i``), and among those maximizes ``Σ a_i / tgt_i``
     (``tgt_i ≠ 0``). Exact: the optimum lies among the vertices of ``A``, the corners of the
     box and the crossings of ``A``'s edges with the box's lines, which are all enumerated.
+
+    The pairs ``blo``, ``bhi``, ``wlo``, ``whi``, ``tgt`` are tuples: β calls this at every
+    step of every rollout, where a heap array per argument cost as much as the programme.
     """
     det = m11 * m22 - m12 * m12
     i11 = m22 / det
     i12 = -m12 / det
     i22 = m11 / det
-    vx = np.empty(4)
-    vy = np.empty(4)
-    for k in range(4):
-        # corners of the torque box in cyclic order, so that A's edges are (k, k+1)
-        t1 = tm1 if (k == 1 or k == 2) else -tm1
-        t2 = tm2 if k >= 2 else -tm2
-        vx[k] = i11 * (t1 - h1) + i12 * (t2 - h2)
-        vy[k] = i12 * (t1 - h1) + i22 * (t2 - h2)
+    # corners of the torque box in cyclic order, so that A's edges are (k, k+1)
+    vx = (i11 * (-tm1 - h1) + i12 * (-tm2 - h2), i11 * (tm1 - h1) + i12 * (-tm2 - h2),
+          i11 * (tm1 - h1) + i12 * (tm2 - h2), i11 * (-tm1 - h1) + i12 * (tm2 - h2))
+    vy = (i12 * (-tm1 - h1) + i22 * (-tm2 - h2), i12 * (tm1 - h1) + i22 * (-tm2 - h2),
+          i12 * (tm1 - h1) + i22 * (tm2 - h2), i12 * (-tm1 - h1) + i22 * (tm2 - h2))
     best_pen = np.inf
     best_rew = -np.inf
     bx = 0.0
@@ -119,21 +119,11 @@ def pick_accel(m11, m12, m22, h1, h2, tm1, tm2, blo, bhi, wlo, whi, tgt):
 def limit_weights(P, q1, q2, v1, v2, scale1, scale2):
     """Penalty weights ``(wlo, whi)`` per joint: ×1000 on the side that pushes the joint
     toward the limit it moves to (at rest: the nearer one), each divided by ``scale_i``."""
-    wlo = np.ones(2)
-    whi = np.ones(2)
     vrest = P[P_VREST]
-    for i in range(2):
-        q = q1 if i == 0 else q2
-        v = v1 if i == 0 else v2
-        up_bad = v > vrest or (abs(v) <= vrest and
-                               P[P_QMAX[i]] - q < q - P[P_QMIN[i]])
-        if up_bad:
-            whi[i] = 1e3
-        else:
-            wlo[i] = 1e3
-        sc = scale1 if i == 0 else scale2
-        wlo[i] /= sc
-        whi[i] /= sc
+    up1 = v1 > vrest or (abs(v1) <= vrest and P[P_QMAX1] - q1 < q1 - P[P_QMIN1])
+    up2 = v2 > vrest or (abs(v2) <= vrest and P[P_QMAX2] - q2 < q2 - P[P_QMIN2])
+    wlo = ((1.0 if up1 else 1e3) / scale1, (1.0 if up2 else 1e3) / scale2)
+    whi = ((1e3 if up1 else 1.0) / scale1, (1e3 if up2 else 1.0) / scale2)
     return wlo, whi
 
 
@@ -157,8 +147,8 @@ def backup_accel(P, q1, q2, v1, v2):
     (:func:`pick_accel`, :func:`limit_weights`).
     """
     tgt = _braking_target(P, q1, q2, v1, v2)
-    blo = np.minimum(tgt, 0.0)
-    bhi = np.maximum(tgt, 0.0)
+    blo = (min(tgt[0], 0.0), min(tgt[1], 0.0))
+    bhi = (max(tgt[0], 0.0), max(tgt[1], 0.0))
     m11, m12, m22 = mass_matrix(P, q2)
     s1, s2 = accel_scales(m11, m12, m22, P[P_TMAX1], P[P_TMAX2])
     wlo, whi = limit_weights(P, q1, q2, v1, v2, s1, s2)
@@ -167,8 +157,8 @@ def backup_accel(P, q1, q2, v1, v2):
     # u_i = (v_i²/e_i)/s_i. Braking a joint that has room as hard as one that has none made
     # every plan from a state with the far joint moving fail, so the guard stopped that
     # joint first (docs/design.md §4.1, §10).
-    return _realizable(P, q1, q2, v1, v2, blo, bhi, wlo, whi,
-                       tgt / _urgency(P, q1, q2, v1, v2, s1, s2))
+    u1, u2 = _urgency(P, q1, q2, v1, v2, s1, s2)
+    return _realizable(P, q1, q2, v1, v2, blo, bhi, wlo, whi, (tgt[0] / u1, tgt[1] / u2))
 
 
 @njit(cache=True, inline="always")
@@ -176,14 +166,15 @@ def _urgency(P, q1, q2, v1, v2, s1, s2):
     """Per joint ``(v²/e) / s`` [-]: the deceleration a stop at the limit the joint moves to
     needs (``e`` its distance, floored at 1e-9 rad), over the acceleration range ``s`` it
     can reach (:func:`accel_scales`); 1 for a joint at rest (whose target is 0 anyway)."""
-    u = np.ones(2)
-    for i in range(2):
-        q = q1 if i == 0 else q2
-        v = v1 if i == 0 else v2
-        if v != 0.0:
-            e = P[P_QMAX[i]] - q if v > 0.0 else q - P[P_QMIN[i]]
-            u[i] = max(v * v / max(e, 1e-9) / (s1 if i == 0 else s2), 1e-300)
-    return u
+    u1 = 1.0
+    u2 = 1.0
+    if v1 != 0.0:
+        e = P[P_QMAX1] - q1 if v1 > 0.0 else q1 - P[P_QMIN1]
+        u1 = max(v1 * v1 / max(e, 1e-9) / s1, 1e-300)
+    if v2 != 0.0:
+        e = P[P_QMAX2] - q2 if v2 > 0.0 else q2 - P[P_QMIN2]
+        u2 = max(v2 * v2 / max(e, 1e-9) / s2, 1e-300)
+    return u1, u2
 
 
 @njit(cache=True, inline="always")
@@ -191,14 +182,10 @@ def _braking_target(P, q1, q2, v1, v2):
     """Each joint's target deceleration ``a*_i = −c v_i/δt`` [rad/s²]; with declared
     uncertainty ``−c (v_i − v*_i)/δt``, ``v*_i`` the buffer's push back from a limit
     (:func:`guard.robust.buffer_push`, docs/design.md §11)."""
-    tgt = np.empty(2)
     if P[P_ROBUST] == 0.0:
-        tgt[0] = -P[P_CBRAKE] * v1 / P[P_DT]
-        tgt[1] = -P[P_CBRAKE] * v2 / P[P_DT]
-    else:
-        tgt[0] = -P[P_CBRAKE] * (v1 - buffer_push(P, q1, 0)) / P[P_DT]
-        tgt[1] = -P[P_CBRAKE] * (v2 - buffer_push(P, q2, 1)) / P[P_DT]
-    return tgt
+        return -P[P_CBRAKE] * v1 / P[P_DT], -P[P_CBRAKE] * v2 / P[P_DT]
+    return (-P[P_CBRAKE] * (v1 - buffer_push(P, q1, 0)) / P[P_DT],
+            -P[P_CBRAKE] * (v2 - buffer_push(P, q2, 1)) / P[P_DT])
 
 
 @njit(cache=True, inline="always")
@@ -377,13 +364,13 @@ def emergency_torque(P, q1, q2, v1, v2, i):
     For a state with no safe plan (a joint too fast for its limit): the coupling makes the
     other joint absorb whatever joint ``i``'s hardest braking requires, instead of being held
     (which, when its torque limit is weak, throttles joint ``i``'s braking)."""
-    tgt = _braking_target(P, q1, q2, v1, v2)
-    tgt[1 - i] = 0.0
-    blo = np.full(2, -np.inf)
-    bhi = np.full(2, np.inf)
-    blo[i] = min(tgt[i], 0.0)
-    bhi[i] = max(tgt[i], 0.0)
-    a1, a2 = _realizable(P, q1, q2, v1, v2, blo, bhi, np.ones(2), np.ones(2), tgt)
+    ti = _braking_target(P, q1, q2, v1, v2)[i]
+    tgt = (ti, 0.0) if i == 0 else (0.0, ti)
+    lo = min(ti, 0.0)
+    hi = max(ti, 0.0)
+    blo = (lo, -np.inf) if i == 0 else (-np.inf, lo)
+    bhi = (hi, np.inf) if i == 0 else (np.inf, hi)
+    a1, a2 = _realizable(P, q1, q2, v1, v2, blo, bhi, (1.0, 1.0), (1.0, 1.0), tgt)
     return _torque_of(P, q1, q2, v1, v2, a1, a2)
 
 
@@ -436,7 +423,7 @@ def recovery_torque(P, q1, q2, v1, v2):
         # only too fast: β brakes as hard as the coupled limits allow
         return backup_torque(P, q1, q2, v1, v2)
     tgt = _braking_target(P, q1, q2, v1, v2)
-    want = np.empty(2)
+    want = [0.0, 0.0]
     for i in range(2):
         q = q1 if i == 0 else q2
         v = v1 if i == 0 else v2
@@ -455,7 +442,8 @@ def recovery_torque(P, q1, q2, v1, v2):
     m11, m12, m22 = mass_matrix(P, q2)
     s1, s2 = accel_scales(m11, m12, m22, P[P_TMAX1], P[P_TMAX2])
     wlo, whi = limit_weights(P, q1, q2, v1, v2, s1, s2)
-    a1, a2 = _realizable(P, q1, q2, v1, v2, want, want, wlo, whi, np.zeros(2))
+    w = (want[0], want[1])
+    a1, a2 = _realizable(P, q1, q2, v1, v2, w, w, wlo, whi, (0.0, 0.0))
     return _torque_of(P, q1, q2, v1, v2, a1, a2)
 
 

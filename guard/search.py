@@ -498,13 +498,11 @@ def goal_torque(P, s, wt1, wt2):
     idt = 1.0 / P[P_DT]
     tm1 = P[P_TMAX1]
     tm2 = P[P_TMAX2]
-    ga = np.empty(2)
-    ga[0] = (wt1 - s.dq1) * idt
-    ga[1] = (wt2 - s.dq2) * idt
+    ga = ((wt1 - s.dq1) * idt, (wt2 - s.dq2) * idt)
     sc1, sc2 = accel_scales(s.m11, s.m12, s.m22, tm1, tm2)
     wlo, whi = limit_weights(P, s.q1, s.q2, wt1, wt2, sc1, sc2)
     ga1, ga2 = pick_accel(s.m11, s.m12, s.m22, s.h1, s.h2, tm1, tm2, ga, ga, wlo, whi,
-                          np.zeros(2))
+                          (0.0, 0.0))
     g1 = _clip(s.m11 * ga1 + s.m12 * ga2 + s.h1, -tm1, tm1)
     g2 = _clip(s.m12 * ga1 + s.m22 * ga2 + s.h2, -tm2, tm2)
     return g1, g2, ga1, ga2
