@@ -512,41 +512,45 @@ def _coefficients(P, arm, radii, devpad: float) -> dict:
     return out
 
 
-def _verify(P, lag: bool, S, mq, mv) -> tuple[bool, np.ndarray, tuple]:
-    """One :func:`plan_step` of the whole terminal set; True when it maps into itself."""
+@njit(cache=True)
+def _verify(P, lag, S1, S2, mq1, mq2, mv1, mv2):
+    """One :func:`plan_step` of the whole terminal set ``|s_i| ≤ S_i`` (every position the
+    plan margin allows); returns ``(inside, S1', S2', mq1', mq2', mv1', mv2')``: True when
+    it maps into itself, and the image's speed bounds and motion."""
     mg = P[P_MGRID]
-    b = np.array([P[P_QMIN1] + mg, P[P_QMAX1] - mg, -S[0], S[0],
-                  P[P_QMIN2] + mg, P[P_QMAX2] - mg, -S[1], S[1]])
-    ok, m1, m2, w1, w2 = plan_step(P, b, lag, mq[0], mq[1], mv[0], mv[1], mg)
-    inside = (ok and b[2] >= -S[0] and b[3] <= S[0] and b[6] >= -S[1] and b[7] <= S[1]
+    b = np.array([P[P_QMIN1] + mg, P[P_QMAX1] - mg, -S1, S1,
+                  P[P_QMIN2] + mg, P[P_QMAX2] - mg, -S2, S2])
+    ok, m1, m2, w1, w2 = plan_step(P, b, lag, mq1, mq2, mv1, mv2, mg)
+    inside = (ok and b[2] >= -S1 and b[3] <= S1 and b[6] >= -S2 and b[7] <= S2
               and b[0] >= P[P_QMIN1] + mg and b[1] <= P[P_QMAX1] - mg
               and b[4] >= P[P_QMIN2] + mg and b[5] <= P[P_QMAX2] - mg)
     if lag:
-        inside = inside and m1 <= mq[0] and m2 <= mq[1] and w1 <= mv[0] and w2 <= mv[1]
-    return inside, b, (m1, m2, w1, w2)
+        inside = inside and m1 <= mq1 and m2 <= mq2 and w1 <= mv1 and w2 <= mv2
+    return (inside, max(abs(b[2]), abs(b[3])), max(abs(b[6]), abs(b[7])), m1, m2, w1, w2)
 
 
-def _terminal_set(P, lag: bool):
+@njit(cache=True)
+def _terminal_set(P, lag):
     """The least ``S`` (and motion bounds) whose terminal set maps into itself, by iterating
-    the map on the set; None when it does not settle."""
-    S = np.array([1e-9, 1e-9])
-    mq = np.zeros(2)
-    mv = np.zeros(2)
-    vmax = np.array([P[P_VMAX1], P[P_VMAX2]])
+    the map on the set. Returns ``(ok, S1, S2, mq1, mq2, mv1, mv2)``; ``ok`` False when it
+    does not settle or the proof fails. (A kernel: the build searches ~10⁴ of them.)"""
+    S1 = S2 = 1e-9
+    mq1 = mq2 = mv1 = mv2 = 0.0
     for _ in range(400):
-        _, b, mot = _verify(P, lag, S, mq, mv)
-        newS = np.maximum(np.abs(b[[2, 6]]), np.abs(b[[3, 7]]))
-        newm = np.array(mot[:2]), np.array(mot[2:])
-        if not np.all(np.isfinite(newS)) or np.any(newS > vmax):
-            return None
-        if np.all(newS <= S) and (not lag or (np.all(newm[0] <= mq) and np.all(newm[1] <= mv))):
+        _, n1, n2, a1, a2, b1, b2 = _verify(P, lag, S1, S2, mq1, mq2, mv1, mv2)
+        if not (math.isfinite(n1) and math.isfinite(n2)) or n1 > P[P_VMAX1] or n2 > P[P_VMAX2]:
+            return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+        if n1 <= S1 and n2 <= S2 and (not lag or (a1 <= mq1 and a2 <= mq2
+                                                  and b1 <= mv1 and b2 <= mv2)):
             break
-        S = np.maximum(S, newS)
-        mq, mv = np.maximum(mq, newm[0]), np.maximum(mv, newm[1])
+        S1, S2 = max(S1, n1), max(S2, n2)
+        mq1, mq2, mv1, mv2 = max(mq1, a1), max(mq2, a2), max(mv1, b1), max(mv2, b2)
     # a margin over the fixed point, then the proof: one step of the whole set
-    S, mq, mv = S * 1.02 + 1e-12, mq * 1.02 + 1e-15, mv * 1.02 + 1e-15
-    ok, _, _ = _verify(P, lag, S, mq, mv)
-    return (S, mq, mv) if ok else None
+    S1, S2 = S1 * 1.02 + 1e-12, S2 * 1.02 + 1e-12
+    mq1, mq2 = mq1 * 1.02 + 1e-15, mq2 * 1.02 + 1e-15
+    mv1, mv2 = mv1 * 1.02 + 1e-15, mv2 * 1.02 + 1e-15
+    ok = _verify(P, lag, S1, S2, mq1, mq2, mv1, mv2)[0]
+    return ok, S1, S2, mq1, mq2, mv1, mv2
 
 
 def _buffers(P, lag):
@@ -568,10 +572,10 @@ def _buffers(P, lag):
                 break
             P[P_BUF[0]], P[P_BUF[1]] = mg + Y
             gs = _terminal_set(P, False)
-            if gs is None:
+            if not gs[0]:
                 continue
             lg = _terminal_set(P, True) if lag else gs
-            if lg is None:
+            if not lg[0]:
                 continue
             score = float(np.max(Y / span))
             if best is None or score < best[0]:
@@ -618,8 +622,8 @@ def fill_tube(P: np.ndarray, arm, radii, devpad: float, fm: float, delay_steps: 
     _, kd, Y, gs, lg = best
     P[P_KBUF] = kd
     P[P_BUF[0]], P[P_BUF[1]] = P[P_MGRID] + Y
-    P[P_TS[0]], P[P_TS[1]] = gs[0]
-    P[P_TSL[0]], P[P_TSL[1]] = lg[0]
-    P[P_TMQ[0]], P[P_TMQ[1]] = lg[1]
-    P[P_TMV[0]], P[P_TMV[1]] = lg[2]
+    P[P_TS[0]], P[P_TS[1]] = gs[1:3]
+    P[P_TSL[0]], P[P_TSL[1]] = lg[1:3]
+    P[P_TMQ[0]], P[P_TMQ[1]] = lg[3:5]
+    P[P_TMV[0]], P[P_TMV[1]] = lg[5:7]
     P[P_TOK] = 1.0
