@@ -32,9 +32,11 @@ class ArmGuard(ArmguardSlave):
         for kind, name, start, unit, desc in guard_variables():
             self.declare(kind, name, start, unit, desc)
         self.declare("real", "dt", self.default_experiment.step_size, "s",
-                     "communication step the guard is built for at initialization; a host "
-                     "stepping by another step size makes the guard rebuild its parameters "
-                     "(no compilation) at the first such step")
+                     "communication step the guard is built for at initialization (set it to "
+                     "the host's step); a host stepping by another size makes the guard "
+                     "rebuild its parameter vector at the first such step (no compilation, no "
+                     "posture scan: ~0.1 ms for the exact model, 7-25 ms with declared "
+                     "uncertainty), kept for later steps of that size")
         self.declare("bool", "use_nominal_input", False, None,
                      "1: use inputs tau1_nom, tau2_nom as the nominal torque instead of the built-in law")
         for name, unit, desc in _INPUTS:
@@ -44,6 +46,7 @@ class ArmGuard(ArmguardSlave):
         self.declare("int", "mode", 0, None, "0 nominal passed, 1 rescheduled, 2 fallback, 3 bad input, 4 recovering", "output")
         self.declare("int", "boxes", 0, None, "boxes and points certified this step", "output")
         self._guard = None
+        self._built = {}   # step size [s] -> guard built for it (a host may alternate)
         self._last_mode = 0
         self._r = None
 
@@ -62,6 +65,7 @@ class ArmGuard(ArmguardSlave):
         try:
             self._guard = self._build(self.dt)
             self._guard.warmup()
+            self._built = {self._guard.dt: self._guard}
             if self._guard.certificate == "worst-case rollout":
                 self.warn(UNPROVEN)
             import numpy as np
@@ -81,16 +85,22 @@ class ArmGuard(ArmguardSlave):
         self.warn(f"ArmGuard at bad input: {why}; output: zero torque, mode 3")
 
     def _rebuild(self, step_size):
-        """The host steps by another size than ``dt``: rebuild the parameter vector for it
-        (kernels stay compiled), keeping what the guard remembers."""
+        """The host steps by another size than the guard's: the guard for that size (built
+        at the first such step, kernels already compiled, the posture scan cached), keeping
+        what the guard remembers."""
         mem = self._guard.memory()
-        g = self._build(step_size)
+        g = self._built.get(step_size)
+        if g is None:
+            g = self._build(step_size)
+            if len(self._built) < 16:
+                self._built[step_size] = g
+            self.log(f"ArmGuard: communication step {step_size:g} s differs from parameter "
+                     f"dt = {self.dt:g} s; guard built for it (set dt to the host's step to "
+                     "build it at initialization)")
         g.restore(mem)
         if g.certificate == "worst-case rollout" and self._guard.certificate != g.certificate:
             self.warn(UNPROVEN)
         self._guard = g
-        self.log(f"ArmGuard: communication step {step_size:g} s differs from parameter dt = "
-                 f"{self.dt:g} s; guard rebuilt for it")
 
     def do_step(self, current_time, step_size):
         try:

@@ -35,6 +35,11 @@ __all__ = ["pick_accel", "limit_weights", "backup_accel", "backup_torque", "hold
            "step_inside", "emergency_torque", "plan_excursion", "fallback_torque"]
 
 
+#: Steps a plan may rest (``settled``) without :func:`holds` before :func:`rollout` fails
+#: it: at β's braking ratio ≤ 3/4 per step its speed is then below 10⁻⁸ v_rest.
+REST_PATIENCE = 64
+
+
 @njit(cache=True, inline="always")
 def _penalty(a, lo, hi, w_lo, w_hi):
     if a < lo:
@@ -339,11 +344,19 @@ def rollout(P, q1, q2, v1, v2, lag, p1, p2, slack=0.0):
     mg = P[P_MGRID] + slack
     hmax = int(P[P_HSTEPS])
     rest_prev = False
+    resting = 0
     for j in range(hmax):
         a1, a2 = backup_accel(P, q1, q2, v1, v2)
         rest, d1, d2 = settled(P, q1, q2, v1, v2, a1, a2)
         if rest and (lag == 0 or rest_prev) and holds(P, q1, q2, d1, d2):
             return True, j
+        # A plan resting where holding is not proven (too near a limit for `holds`'
+        # margin, say) stays there: it used to run on to P_HSTEPS (5 000 steps, 65 ms at
+        # 2 ms) before failing. Failing it after REST_PATIENCE resting steps is the same
+        # answer sooner, or a conservative one.
+        resting = resting + 1 if rest else 0
+        if resting > REST_PATIENCE:
+            return False, j + 1
         rest_prev = rest
         if lag == 0:
             t1, t2 = _torque_of(P, q1, q2, v1, v2, a1, a2)

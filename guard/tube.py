@@ -456,8 +456,28 @@ def _minv(P, c2):
     return d / det, -m12 / det, m11 / det
 
 
+#: Fields of ``P`` that :func:`_coefficients` reads (the model and the position limits).
+_COEFF_FIELDS = (P_A, P_B, P_D, P_G1, P_G2, P_QMIN1, P_QMAX1, P_QMIN2, P_QMAX2)
+
+
 def _coefficients(P, arm, radii, devpad: float) -> dict:
-    """The uniform deviation coefficients of :func:`_dev` (sup over every posture)."""
+    """The uniform deviation coefficients of :func:`_dev` (sup over every posture).
+
+    They do not depend on δt: kept per model, limits and box, so that a guard rebuilt for
+    another step (an FMU whose host steps by another size) does not rescan the postures."""
+    key = (tuple(float(P[f]) for f in _COEFF_FIELDS), arm, tuple(map(float, radii)), float(devpad))
+    hit = _COEFF_CACHE.get(key)
+    if hit is None:
+        if len(_COEFF_CACHE) >= 64:
+            _COEFF_CACHE.pop(next(iter(_COEFF_CACHE)))
+        hit = _COEFF_CACHE[key] = _scan_coefficients(P, arm, radii, devpad)
+    return dict(hit)
+
+
+_COEFF_CACHE: dict = {}
+
+
+def _scan_coefficients(P, arm, radii, devpad: float) -> dict:
     q2 = np.linspace(P[P_QMIN2], P[P_QMAX2], 1441)
     q1 = np.linspace(P[P_QMIN1], P[P_QMAX1], 181)
     c2, s2 = np.cos(q2), np.sin(q2)
