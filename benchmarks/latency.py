@@ -9,7 +9,9 @@ run on this machine.
    ``step()`` call and the decision alone (guard kernel, QP solve call), p50/p99/max; the
    bare OSQP solve of the 2-variable QP timed beside them.
 3. Through ``ArmGuard.fmu`` in the fmpy master at δt ∈ {1, 2, 5, 10, 20} ms: ``doStep``
-   p50/p99/max and the first step, against the bare kernel on the same scenario.
+   p50/p99/max and the first step, against the bare kernel on the same scenario; and the
+   same with every parameter left at its default (the guard built for 1 ms meets the
+   host's step in its first ``doStep``).
 4. The 5 s paper co-simulation through the three FMUs: wall time of the loop.
 """
 from __future__ import annotations
@@ -82,7 +84,7 @@ def python_api(repeat: int) -> dict:
 def through_fmu() -> dict:
     from bench.runner import run
     from bench.scenarios import get_scenario
-    from fmu_src.master import run_fmus
+    from fmu_src.master import run_defaults, run_fmus
 
     out = {}
     for dt in (0.001, 0.002, 0.005, 0.01, 0.02):
@@ -90,10 +92,15 @@ def through_fmu() -> dict:
         timing = {}
         tf = run_fmus(sc, timing=timing)
         kern = run(sc, "interval").trace.decide_us
+        # a host that sets no parameter: the guard is built for the default 1 ms and meets
+        # the step it is driven at in its first doStep
+        td = run_defaults(sc.t_end, dt).step_us
         out[f"{dt * 1e3:g} ms"] = {"doStep": pct(tf.step_us), "first_us": round(float(tf.step_us[0]), 1),
                                    "kernel": pct(kern),
                                    "p50_overhead_us": round(float(np.percentile(tf.step_us, 50)
-                                                                  - np.nanpercentile(kern, 50)), 1)}
+                                                                  - np.nanpercentile(kern, 50)), 1),
+                                   "defaults_doStep": pct(td),
+                                   "defaults_first_us": round(float(td[0]), 1)}
     for name in ("paper-high", "paper-low"):
         timing = {}
         run_fmus(get_scenario(name, 1e-3), timing=timing)

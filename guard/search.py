@@ -40,7 +40,7 @@ from .robust import DEVIATION_PAD, model_deviation, noise_shift, strict_shift, w
 from .layout import (P_BUDGET, P_DT, P_EPS, P_KP, P_KV, P_LSITER, P_MGRID, P_MHARD, P_MSLACK,
                      P_NDQ, P_ROBUST, P_TOK,
                      P_MSTOP, P_NQ, P_NSUB, P_OBJ, P_QMAX, P_QMAX1, P_QMAX2, P_QMIN, P_QMIN1, P_QMIN2,
-                     P_REFINE, P_ROLLOUT, P_TMAX, P_TMAX1, P_TMAX2, P_VMAX, P_VMAX1, P_VMAX2,
+                     P_REFINE, P_ROLLOUT, P_TMAX, P_TMAX1, P_TMAX2, P_VMAX1, P_VMAX2,
                      R_DDQ1, R_DDQ2, R_DQ1, R_DQ2, R_Q1, R_Q2, R_QN1, R_QN2)
 
 #: A new action's tube plan starts this many noise bounds wider (:func:`guard.tube.tube_accept`).
