@@ -250,3 +250,28 @@ def test_plan_ends_at_rest_only_where_holding_is_proven():
     assert holds(P, 1.1, 0.0)           # a comfortable posture: 8 N·m hold it with room
     assert rollout(P, 1.1, 0.0, 0.0, 0.0, 0, 0.0, 0.0)[0]
 
+
+
+@pytest.mark.parametrize("arm,lim", ARMS)
+@pytest.mark.parametrize("lag", [0, 1])
+def test_rest_patience_fails_a_plan_resting_where_holding_is_unproven(arm, lim, lag):
+    """A plan at rest just outside `holds`' margin (inside the step check's) never moves
+    again: the rollout fails it within REST_PATIENCE steps, as the whole 10 s would, and a
+    plan resting where holding is proven still passes at once."""
+    from guard.backup import REST_PATIENCE, holds
+    dt = 2e-3
+    P = param_vector(arm, lim, dt)
+    d = 8.0 * P[C.P_VREST] * dt
+    q1 = 0.5 * (lim.q_min[0] + lim.q_max[0])
+    q2 = lim.q_max[1] - P[C.P_MGRID] - 0.5 * d
+    assert not holds(P, q1, q2)
+    safe, steps = rollout(P, q1, q2, 0.0, 0.0, lag, 0.0, 0.0)
+    assert not safe and steps <= REST_PATIENCE + 2
+    # the answer the uncapped rollout gives is the same: β keeps it where it rests
+    x = (q1, q2, 0.0, 0.0)
+    for _ in range(1000):
+        x = zoh_step(P, *x, *backup_torque(P, *x), dt, int(P[C.P_NSUB]))[:4]
+        assert not holds(P, x[0], x[1]), "the resting plan moved to where holding is proven"
+    qm = 0.5 * (lim.q_min[1] + lim.q_max[1])
+    if holds(P, q1, qm):
+        assert rollout(P, q1, qm, 0.0, 0.0, lag, 0.0, 0.0)[0]
