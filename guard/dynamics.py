@@ -14,7 +14,7 @@ from numba import njit
 from .layout import P_A, P_B, P_D, P_G1, P_G2
 from .params import ArmParams
 
-__all__ = ["TwoLinkArm", "mass_matrix", "bias", "forward", "inverse", "zoh_step", "zoh_step_d",
+__all__ = ["TwoLinkArm", "mass_matrix", "bias", "forward", "inverse", "zoh_step", "zoh_step_d", "coarse_step", "coarse_error",
            "forward_kinematics", "posture_grid"]
 
 
@@ -67,6 +67,34 @@ def zoh_step(m, q1, q2, dq1, dq2, t1, t2, dt, nsub):
     return zoh_step_d(m, q1, q2, dq1, dq2, t1, t2, dt, nsub, 0.0, 0.0)
 
 
+@njit(cache=True, inline="always")
+def _rk4(m, q1, q2, dq1, dq2, t1, t2, h, d1, d2):
+    """One RK4 sub-step of length ``h`` under the held torque, ``d`` added to the
+    acceleration; returns the new ``(q1, q2, dq1, dq2)``."""
+    a1, a2 = forward(m, q1, q2, dq1, dq2, t1, t2)
+    a1 += d1
+    a2 += d2
+    k1q1, k1q2, k1v1, k1v2 = dq1, dq2, a1, a2
+    a1, a2 = forward(m, q1 + 0.5 * h * k1q1, q2 + 0.5 * h * k1q2,
+                     dq1 + 0.5 * h * k1v1, dq2 + 0.5 * h * k1v2, t1, t2)
+    a1 += d1
+    a2 += d2
+    k2q1, k2q2, k2v1, k2v2 = dq1 + 0.5 * h * k1v1, dq2 + 0.5 * h * k1v2, a1, a2
+    a1, a2 = forward(m, q1 + 0.5 * h * k2q1, q2 + 0.5 * h * k2q2,
+                     dq1 + 0.5 * h * k2v1, dq2 + 0.5 * h * k2v2, t1, t2)
+    a1 += d1
+    a2 += d2
+    k3q1, k3q2, k3v1, k3v2 = dq1 + 0.5 * h * k2v1, dq2 + 0.5 * h * k2v2, a1, a2
+    a1, a2 = forward(m, q1 + h * k3q1, q2 + h * k3q2, dq1 + h * k3v1, dq2 + h * k3v2, t1, t2)
+    a1 += d1
+    a2 += d2
+    k4q1, k4q2, k4v1, k4v2 = dq1 + h * k3v1, dq2 + h * k3v2, a1, a2
+    return (q1 + h / 6.0 * (k1q1 + 2 * k2q1 + 2 * k3q1 + k4q1),
+            q2 + h / 6.0 * (k1q2 + 2 * k2q2 + 2 * k3q2 + k4q2),
+            dq1 + h / 6.0 * (k1v1 + 2 * k2v1 + 2 * k3v1 + k4v1),
+            dq2 + h / 6.0 * (k1v2 + 2 * k2v2 + 2 * k3v2 + k4v2))
+
+
 @njit(cache=True)
 def zoh_step_d(m, q1, q2, dq1, dq2, t1, t2, dt, nsub, d1, d2):
     """:func:`zoh_step` with a constant acceleration ``d`` [rad/s²] added to the dynamics'
@@ -75,33 +103,87 @@ def zoh_step_d(m, q1, q2, dq1, dq2, t1, t2, dt, nsub, d1, d2):
     lo1 = hi1 = q1
     lo2 = hi2 = q2
     for _ in range(nsub):
-        a1, a2 = forward(m, q1, q2, dq1, dq2, t1, t2)
-        a1 += d1
-        a2 += d2
-        k1q1, k1q2, k1v1, k1v2 = dq1, dq2, a1, a2
-        a1, a2 = forward(m, q1 + 0.5 * h * k1q1, q2 + 0.5 * h * k1q2,
-                         dq1 + 0.5 * h * k1v1, dq2 + 0.5 * h * k1v2, t1, t2)
-        a1 += d1
-        a2 += d2
-        k2q1, k2q2, k2v1, k2v2 = dq1 + 0.5 * h * k1v1, dq2 + 0.5 * h * k1v2, a1, a2
-        a1, a2 = forward(m, q1 + 0.5 * h * k2q1, q2 + 0.5 * h * k2q2,
-                         dq1 + 0.5 * h * k2v1, dq2 + 0.5 * h * k2v2, t1, t2)
-        a1 += d1
-        a2 += d2
-        k3q1, k3q2, k3v1, k3v2 = dq1 + 0.5 * h * k2v1, dq2 + 0.5 * h * k2v2, a1, a2
-        a1, a2 = forward(m, q1 + h * k3q1, q2 + h * k3q2, dq1 + h * k3v1, dq2 + h * k3v2, t1, t2)
-        a1 += d1
-        a2 += d2
-        k4q1, k4q2, k4v1, k4v2 = dq1 + h * k3v1, dq2 + h * k3v2, a1, a2
-        q1 += h / 6.0 * (k1q1 + 2 * k2q1 + 2 * k3q1 + k4q1)
-        q2 += h / 6.0 * (k1q2 + 2 * k2q2 + 2 * k3q2 + k4q2)
-        dq1 += h / 6.0 * (k1v1 + 2 * k2v1 + 2 * k3v1 + k4v1)
-        dq2 += h / 6.0 * (k1v2 + 2 * k2v2 + 2 * k3v2 + k4v2)
+        q1, q2, dq1, dq2 = _rk4(m, q1, q2, dq1, dq2, t1, t2, h, d1, d2)
         lo1 = min(lo1, q1)
         hi1 = max(hi1, q1)
         lo2 = min(lo2, q2)
         hi2 = max(hi2, q2)
     return q1, q2, dq1, dq2, lo1, hi1, lo2, hi2
+
+
+@njit(cache=True, inline="always")
+def _monotone(v0, v1, ah):
+    """A joint whose speed is ``v0`` and ``v1`` at the ends of a sub-step cannot reverse
+    within it when both have one sign and ``|v0| + |v1| > a_max h`` (a reversal and back
+    takes ``(|v0| + |v1|)/a_max``): its position is then monotone over the sub-step."""
+    return (v0 > 0.0 and v1 > 0.0 and v0 + v1 > ah) or (v0 < 0.0 and v1 < 0.0 and v0 + v1 < -ah)
+
+
+@njit(cache=True)
+def coarse_step(m, q1, q2, dq1, dq2, t1, t2, dt, ncoarse, nsub, amax):
+    """:func:`zoh_step` on ``ncoarse`` RK4 sub-steps, its position range valid on the grid
+    of ``nsub``: returns ``(q1, q2, dq1, dq2, q1_lo, q1_hi, q2_lo, q2_hi, padded)``.
+
+    A plan margin holds ``a_max h²/8`` for ``h = dt/nsub``, the most a joint goes beyond
+    the grid's points by reversing between them (docs/design.md §4.3). Over a coarse
+    sub-step ``H`` a joint that cannot reverse (:func:`_monotone`) stays within its end
+    points; one that may is widened by ``a_max (H² − h²)/8``, and ``padded`` says so, so
+    that a check it fails can be redone on the fine grid.
+    """
+    h = dt / ncoarse
+    ah = amax * h
+    lo1 = hi1 = q1
+    lo2 = hi2 = q2
+    turn1 = False
+    turn2 = False
+    for _ in range(ncoarse):
+        n1, n2, w1, w2 = _rk4(m, q1, q2, dq1, dq2, t1, t2, h, 0.0, 0.0)
+        turn1 = turn1 or not _monotone(dq1, w1, ah)
+        turn2 = turn2 or not _monotone(dq2, w2, ah)
+        q1, q2, dq1, dq2 = n1, n2, w1, w2
+        lo1 = min(lo1, q1)
+        hi1 = max(hi1, q1)
+        lo2 = min(lo2, q2)
+        hi2 = max(hi2, q2)
+    hf = dt / nsub
+    pad = max(amax * (h * h - hf * hf) / 8.0, 0.0)
+    if turn1:
+        lo1 -= pad
+        hi1 += pad
+    if turn2:
+        lo2 -= pad
+        hi2 += pad
+    return q1, q2, dq1, dq2, lo1, hi1, lo2, hi2, (turn1 or turn2) and pad > 0.0
+
+
+#: Irrational steps of the Weyl sequence :func:`coarse_error` samples states with.
+_WEYL = (0.7548776662466927, 0.5698402909980532, 0.4301597090019468, 0.6180339887498949,
+         0.4142135623730950, 0.7320508075688772)
+
+
+@njit(cache=True)
+def coarse_error(m, qlo1, qhi1, qlo2, qhi2, vmax1, vmax2, tmax1, tmax2, dt, ncoarse, nsub,
+                 n=64):
+    """Largest difference ``(|Δq|, |Δv|)`` between :func:`zoh_step` on ``ncoarse`` and on
+    ``nsub`` RK4 sub-steps, over ``n`` states and torques of a Weyl sequence filling the
+    limits (a measured accuracy: the build picks the rollout's sub-steps with it)."""
+    eq = 0.0
+    ev = 0.0
+    for k in range(1, n + 1):
+        u = np.empty(6)
+        for j in range(6):
+            u[j] = (k * _WEYL[j]) % 1.0
+        q1 = qlo1 + (qhi1 - qlo1) * u[0]
+        q2 = qlo2 + (qhi2 - qlo2) * u[1]
+        v1 = vmax1 * (2.0 * u[2] - 1.0)
+        v2 = vmax2 * (2.0 * u[3] - 1.0)
+        t1 = tmax1 * (2.0 * u[4] - 1.0)
+        t2 = tmax2 * (2.0 * u[5] - 1.0)
+        a = zoh_step(m, q1, q2, v1, v2, t1, t2, dt, ncoarse)
+        b = zoh_step(m, q1, q2, v1, v2, t1, t2, dt, nsub)
+        eq = max(eq, abs(a[0] - b[0]), abs(a[1] - b[1]))
+        ev = max(ev, abs(a[2] - b[2]), abs(a[3] - b[3]))
+    return eq, ev
 
 
 @njit(cache=True, inline="always")

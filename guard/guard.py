@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import layout as L
-from .dynamics import forward, posture_grid, zoh_step
+from .dynamics import coarse_error, forward, posture_grid, zoh_step
 from .params import ArmParams, GuardParams, Limits
 from .backup import backup_torque, recovered, recovery_torque
 from .robust import fill_robust, model_deviation
@@ -227,6 +227,8 @@ def param_vector(arm: ArmParams, limits: Limits, dt: float,
     h = dt / nsub
     a_max = max_acceleration(arm, limits)
     P[L.P_MGRID] = margin + a_max * h * h / 8.0
+    P[L.P_AMAX] = a_max
+    P[L.P_NCOARSE] = rollout_substeps(P)
     # The backup plan is integrated on this same grid: a coarser one broke the tail argument
     # (docs/design.md §10).
     P[L.P_CBRAKE] = 0.25
@@ -237,6 +239,30 @@ def param_vector(arm: ArmParams, limits: Limits, dt: float,
     P[L.P_MSLACK] = 1e-8
     fill_robust(P, arm, params)
     return P
+
+
+#: What the rollout's coarse sub-steps may be off the fine grid's [rad]: a position error
+#: plus a speed error over one second of plan, within a tenth of P_MSLACK (a plan re-made
+#: from the state the plant reached must still pass, docs/design.md §4.4).
+COARSE_TOLERANCE = 1e-9
+
+
+def rollout_substeps(P) -> int:
+    """RK4 sub-steps of a rollout step: the fewest, of sub-steps of at most 1 ms down to the
+    fine grid's, whose measured difference to the fine grid (:func:`guard.dynamics.coarse_error`)
+    is within :data:`COARSE_TOLERANCE` (the fine grid's count when none is). The fine grid
+    still bounds the positions (:func:`guard.dynamics.coarse_step`, docs/design.md §4.3)."""
+    dt = P[L.P_DT]
+    nsub = int(P[L.P_NSUB])
+    nc = max(1, math.ceil(dt / 1e-3 - 1e-9))
+    while nc < nsub:
+        eq, ev = coarse_error(P, P[L.P_QMIN1], P[L.P_QMAX1], P[L.P_QMIN2], P[L.P_QMAX2],
+                              P[L.P_VMAX1], P[L.P_VMAX2], P[L.P_TMAX1], P[L.P_TMAX2], dt, nc,
+                              nsub)
+        if eq + ev * 1.0 <= COARSE_TOLERANCE:   # 1.0: one second of plan [s]
+            return nc
+        nc *= 2
+    return nsub
 
 
 class IntervalGuard:

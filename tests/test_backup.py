@@ -17,7 +17,7 @@ import pytest
 from guard import PAPER_ARM, PAPER_HIGH, PAPER_LOW, Limits
 from guard import layout as C
 from guard.backup import backup_accel, backup_torque, fallback_torque, pick_accel, rollout
-from guard.dynamics import bias, mass_matrix, zoh_step
+from guard.dynamics import bias, coarse_error, mass_matrix, zoh_step
 from guard.guard import max_acceleration, param_vector
 from guard.params import ArmParams
 
@@ -146,6 +146,60 @@ def test_L4_grid_margin_covers_turnarounds_between_grid_points():
         worst = max(worst, fine[:, 0].max() - coarse[5], fine[:, 1].max() - coarse[7],
                     coarse[4] - fine[:, 0].min(), coarse[6] - fine[:, 1].min())
     assert worst <= bound
+
+
+@pytest.mark.parametrize("arm,lim", ARMS)
+@pytest.mark.parametrize("dt", [1e-3, 2e-3, 1e-2])
+def test_L4_coarse_rollout_step_is_accurate_and_bounds_the_dense_path(arm, lim, dt):
+    """The rollout's coarse step (guard.dynamics.coarse_step): on states the build did not
+    sample, its end state is the fine grid's to within P_MSLACK (a position error plus a
+    speed error over one second of plan; the build asks a tenth of that on its own
+    samples), and its position range, widened by the fine grid's a_max h²/8 that the plan
+    margin carries, holds the densely integrated path to within the same error; a range it
+    did not widen (a joint that cannot reverse) holds it with no widening at all."""
+    from guard.dynamics import coarse_step
+    from guard.guard import COARSE_TOLERANCE
+    P = param_vector(arm, lim, dt)
+    nsub, nc = int(P[C.P_NSUB]), int(P[C.P_NCOARSE])
+    amax = P[C.P_AMAX]
+    hf = dt / nsub
+    grid_pad = amax * hf * hf / 8
+    assert P[C.P_MGRID] >= P[C.P_MHARD] + grid_pad
+    if nc == nsub:
+        # a stiff arm: the fine grid is the only one accurate enough, and the build says so
+        first = max(1, round(dt / 1e-3))
+        eq, ev = coarse_error(P, lim.q_min[0], lim.q_max[0], lim.q_min[1], lim.q_max[1],
+                              *lim.v_max, *lim.tau_max, dt, first, nsub)
+        assert eq + ev > COARSE_TOLERANCE
+        return
+    rng = np.random.default_rng(7)
+    worst_q = worst_v = worst_pad = worst_bare = 0.0
+    bare = 0
+    for k in range(300):
+        q = rng.uniform(np.array(lim.q_min), np.array(lim.q_max))
+        # a third of the starts slow, where a joint may reverse within a sub-step
+        v = rng.uniform(-1, 1, 2) * np.array(lim.v_max) * (0.02 if k % 3 == 0 else 1.0)
+        t = rng.uniform(-1, 1, 2) * np.array(lim.tau_max)
+        c = coarse_step(P, *q, *v, *t, dt, nc, nsub, amax)
+        f = zoh_step(P, *q, *v, *t, dt, nsub)
+        d = np.abs(np.array(c[:4]) - np.array(f[:4]))
+        worst_q, worst_v = max(worst_q, d[0], d[1]), max(worst_v, d[2], d[3])
+        x = (q[0], q[1], v[0], v[1])
+        path = [q.copy()]
+        for _ in range(nsub * 40):
+            x = zoh_step(P, *x, t[0], t[1], hf / 40, 1)[:4]
+            path.append(np.array(x[:2]))
+        path = np.array(path)
+        over = max(path[:, 0].max() - c[5], path[:, 1].max() - c[7],
+                   c[4] - path[:, 0].min(), c[6] - path[:, 1].min())
+        worst_pad = max(worst_pad, over - grid_pad)
+        if not c[8]:
+            bare += 1
+            worst_bare = max(worst_bare, over)
+    assert worst_q + worst_v * 1.0 <= P[C.P_MSLACK], (worst_q, worst_v)
+    # the coarse points are off the true path by its integration error, worst_q at most
+    assert worst_pad <= worst_q + 1e-12
+    assert bare > 50 and worst_bare <= worst_q + 1e-12
 
 
 def test_backup_moves_a_resting_joint_only_away_from_its_limit():
