@@ -11,10 +11,10 @@ import math
 import numpy as np
 from numba import njit
 
-from .layout import P_A, P_B, P_D, P_G1, P_G2
+from .layout import P_A, P_B, P_D, P_G1, P_G2, P_MI11, P_MI12, P_MI22
 from .params import ArmParams
 
-__all__ = ["TwoLinkArm", "mass_matrix", "bias", "forward", "inverse", "zoh_step", "zoh_step_d", "coarse_step", "coarse_error",
+__all__ = ["TwoLinkArm", "mass_matrix", "bias", "forward", "inverse", "zoh_step", "zoh_step_d", "coarse_step", "coarse_error", "local_accel",
            "forward_kinematics", "posture_grid"]
 
 
@@ -113,10 +113,42 @@ def zoh_step_d(m, q1, q2, dq1, dq2, t1, t2, dt, nsub, d1, d2):
 
 @njit(cache=True, inline="always")
 def _monotone(v0, v1, ah):
-    """A joint whose speed is ``v0`` and ``v1`` at the ends of a sub-step cannot reverse
-    within it when both have one sign and ``|v0| + |v1| > a_max h`` (a reversal and back
-    takes ``(|v0| + |v1|)/a_max``): its position is then monotone over the sub-step."""
+    """A joint whose speed is ``v0`` and ``v1`` at the ends of a sub-step, with
+    ``|q̈| ≤ a`` within it and ``ah = a H``, cannot reverse within it when both have one
+    sign and ``|v0| + |v1| > a H`` (a reversal and back takes ``(|v0| + |v1|)/a``): its
+    position is then monotone over the sub-step."""
     return (v0 > 0.0 and v1 > 0.0 and v0 + v1 > ah) or (v0 < 0.0 and v1 < 0.0 and v0 + v1 < -ah)
+
+
+@njit(cache=True, inline="always")
+def local_accel(m, q1, q2, v1, v2, t1, t2, H, amax):
+    """Bounds ``(A1, A2)`` [rad/s²] on ``|q̈_i|`` over a held-torque sub-step of ``H`` from
+    ``(q, v)``, each at most ``amax``.
+
+    With ``τ = M a₀ + h`` held, ``a(t) − a₀ = M(t)⁻¹ ((M₀ − M(t)) a₀ + h₀ − h(t))``; over
+    the sub-step ``|Δq_i| ≤ |v_i| H + a_max H²/2`` and ``|Δv_i| ≤ a_max H``, which bound the
+    changes of ``M`` (``|∂M₁₁/∂q₂| ≤ 2|b|``, ``|∂M₁₂/∂q₂| ≤ |b|``), of gravity and of the
+    Coriolis torque; ``|M⁻¹|`` is bounded by its largest entries over every posture
+    (``P_MI*``). Near rest this is a few per cent of ``a_max``, where the reversal bound
+    matters (:func:`coarse_step`).
+    """
+    a1, a2 = forward(m, q1, q2, v1, v2, t1, t2)
+    b = abs(m[P_B])
+    g1 = abs(m[P_G1])
+    g2 = abs(m[P_G2])
+    dv = amax * H
+    d1 = abs(v1) * H + 0.5 * dv * H
+    d2 = abs(v2) * H + 0.5 * dv * H
+    V1 = abs(v1) + dv
+    V2 = abs(v2) + dv
+    # torque change, per joint: (M0 − M(t)) a0, gravity, Coriolis
+    u1 = (b * d2 * (2.0 * abs(a1) + abs(a2)) + g1 * d1 + g2 * (d1 + d2)
+          + b * (d2 * (2.0 * V1 * V2 + V2 * V2)
+                 + 2.0 * (dv * V2 + abs(v1) * dv) + dv * (V2 + abs(v2))))
+    u2 = (b * d2 * abs(a1) + g2 * (d1 + d2) + b * (d2 * V1 * V1 + dv * (V1 + abs(v1))))
+    A1 = abs(a1) + m[P_MI11] * u1 + m[P_MI12] * u2
+    A2 = abs(a2) + m[P_MI12] * u1 + m[P_MI22] * u2
+    return min(A1, amax), min(A2, amax)
 
 
 @njit(cache=True)
@@ -126,34 +158,33 @@ def coarse_step(m, q1, q2, dq1, dq2, t1, t2, dt, ncoarse, nsub, amax):
 
     A plan margin holds ``a_max h²/8`` for ``h = dt/nsub``, the most a joint goes beyond
     the grid's points by reversing between them (docs/design.md §4.3). Over a coarse
-    sub-step ``H`` a joint that cannot reverse (:func:`_monotone`) stays within its end
-    points; one that may is widened by ``a_max (H² − h²)/8``, and ``padded`` says so, so
-    that a check it fails can be redone on the fine grid.
+    sub-step ``H`` a joint that cannot reverse (:func:`_monotone`, with the sub-step's own
+    acceleration bound :func:`local_accel`) stays within its end points; one that may
+    reverses by at most ``A H²/8``, of which the margin holds ``a_max h²/8``: the range is
+    widened by the rest, and ``padded`` says so, so that a check it fails can be redone on
+    the fine grid.
     """
-    h = dt / ncoarse
-    ah = amax * h
+    H = dt / ncoarse
+    hf = dt / nsub
+    base = amax * hf * hf / 8.0
     lo1 = hi1 = q1
     lo2 = hi2 = q2
-    turn1 = False
-    turn2 = False
+    pad1 = 0.0
+    pad2 = 0.0
     for _ in range(ncoarse):
-        n1, n2, w1, w2 = _rk4(m, q1, q2, dq1, dq2, t1, t2, h, 0.0, 0.0)
-        turn1 = turn1 or not _monotone(dq1, w1, ah)
-        turn2 = turn2 or not _monotone(dq2, w2, ah)
+        A1, A2 = local_accel(m, q1, q2, dq1, dq2, t1, t2, H, amax)
+        n1, n2, w1, w2 = _rk4(m, q1, q2, dq1, dq2, t1, t2, H, 0.0, 0.0)
+        if not _monotone(dq1, w1, A1 * H):
+            pad1 = max(pad1, A1 * H * H / 8.0 - base)
+        if not _monotone(dq2, w2, A2 * H):
+            pad2 = max(pad2, A2 * H * H / 8.0 - base)
         q1, q2, dq1, dq2 = n1, n2, w1, w2
         lo1 = min(lo1, q1)
         hi1 = max(hi1, q1)
         lo2 = min(lo2, q2)
         hi2 = max(hi2, q2)
-    hf = dt / nsub
-    pad = max(amax * (h * h - hf * hf) / 8.0, 0.0)
-    if turn1:
-        lo1 -= pad
-        hi1 += pad
-    if turn2:
-        lo2 -= pad
-        hi2 += pad
-    return q1, q2, dq1, dq2, lo1, hi1, lo2, hi2, (turn1 or turn2) and pad > 0.0
+    return (q1, q2, dq1, dq2, lo1 - pad1, hi1 + pad1, lo2 - pad2, hi2 + pad2,
+            pad1 > 0.0 or pad2 > 0.0)
 
 
 #: Irrational steps of the Weyl sequence :func:`coarse_error` samples states with.

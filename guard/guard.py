@@ -228,6 +228,13 @@ def param_vector(arm: ArmParams, limits: Limits, dt: float,
     a_max = max_acceleration(arm, limits)
     P[L.P_MGRID] = margin + a_max * h * h / 8.0
     P[L.P_AMAX] = a_max
+    # |M⁻¹| over every posture, bounded in closed form: det M = a d − d² − b² cos² q2 is
+    # least at cos² = 1, the numerators d, |d + b cos|, a + 2 b cos largest at |cos| = 1
+    a, b, d = P[L.P_A], abs(P[L.P_B]), P[L.P_D]
+    det = a * d - d * d - b * b
+    if not det > 0:
+        raise ValueError("the arm's inertia matrix is singular at some posture")
+    P[L.P_MI11], P[L.P_MI12], P[L.P_MI22] = (x / det * (1 + 1e-12) for x in (d, d + b, a + 2 * b))
     P[L.P_NCOARSE] = rollout_substeps(P)
     # The backup plan is integrated on this same grid: a coarser one broke the tail argument
     # (docs/design.md §10).

@@ -55,6 +55,9 @@ PARAM_FIELDS = (
     # The exact rollout integrates on a coarser grid and checks positions with a_max (§4.3).
     ("AMAX", "largest joint acceleration the torque limits allow, a_max [rad/s²]"),
     ("NCOARSE", "RK4 sub-steps of a step of the exact-model rollout"),
+    ("MI11", "largest |M⁻¹|₁₁ of the model over every posture [1/(kg·m²)]"),
+    ("MI12", "largest |M⁻¹|₁₂ [1/(kg·m²)]"),
+    ("MI22", "largest |M⁻¹|₂₂ [1/(kg·m²)]"),
     # Declared uncertainty (docs/design.md §11); all zero for the exact-model guard.
     ("ROBUST", "1: certify every plant in the parameter box and every true state in the noise box"),
     ("DG1", "largest deviation of the true g1 over the parameter box [N·m]"),
@@ -109,7 +112,7 @@ P_SIZE = len(PARAM_FIELDS)
  P_KP, P_KV, P_OBJ, P_REFINE,
  P_SAMPLES,
  P_MGRID, P_CBRAKE, P_VREST, P_HSTEPS,
- P_LSITER, P_ROLLOUT, P_MSLACK, P_AMAX, P_NCOARSE,
+ P_LSITER, P_ROLLOUT, P_MSLACK, P_AMAX, P_NCOARSE, P_MI11, P_MI12, P_MI22,
  P_ROBUST, P_DG1, P_DG2, P_GRAV, P_XM1, P_XM2, P_XL1, P_XLC1, P_XLC2,
  P_RM1, P_RM2, P_RL1, P_RLC1, P_RLC2, P_RI1, P_RI2, P_DEVPAD,
  P_NQ, P_NDQ, P_KBUF, P_BUF1, P_BUF2, P_VDRIFT1, P_VDRIFT2,

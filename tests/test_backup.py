@@ -155,8 +155,7 @@ def test_L4_coarse_rollout_step_is_accurate_and_bounds_the_dense_path(arm, lim, 
     sample, its end state is the fine grid's to within P_MSLACK (a position error plus a
     speed error over one second of plan; the build asks a tenth of that on its own
     samples), and its position range, widened by the fine grid's a_max h²/8 that the plan
-    margin carries, holds the densely integrated path to within the same error; a range it
-    did not widen (a joint that cannot reverse) holds it with no widening at all."""
+    margin carries, holds the densely integrated path to within the same error."""
     from guard.dynamics import coarse_step
     from guard.guard import COARSE_TOLERANCE
     P = param_vector(arm, lim, dt)
@@ -173,7 +172,7 @@ def test_L4_coarse_rollout_step_is_accurate_and_bounds_the_dense_path(arm, lim, 
         assert eq + ev > COARSE_TOLERANCE
         return
     rng = np.random.default_rng(7)
-    worst_q = worst_v = worst_pad = worst_bare = 0.0
+    worst_q = worst_v = worst_pad = 0.0
     bare = 0
     for k in range(300):
         q = rng.uniform(np.array(lim.q_min), np.array(lim.q_max))
@@ -193,13 +192,45 @@ def test_L4_coarse_rollout_step_is_accurate_and_bounds_the_dense_path(arm, lim, 
         over = max(path[:, 0].max() - c[5], path[:, 1].max() - c[7],
                    c[4] - path[:, 0].min(), c[6] - path[:, 1].min())
         worst_pad = max(worst_pad, over - grid_pad)
-        if not c[8]:
-            bare += 1
-            worst_bare = max(worst_bare, over)
+        bare += not c[8]
     assert worst_q + worst_v * 1.0 <= P[C.P_MSLACK], (worst_q, worst_v)
     # the coarse points are off the true path by its integration error, worst_q at most
     assert worst_pad <= worst_q + 1e-12
-    assert bare > 50 and worst_bare <= worst_q + 1e-12
+    # most steps need no widening (no redo on the fine grid), the slow ones included
+    assert bare > 200
+
+
+@pytest.mark.parametrize("arm,lim", ARMS)
+def test_local_acceleration_bound_holds_along_the_dense_path(arm, lim):
+    """guard.dynamics.local_accel bounds |q̈| over a held-torque sub-step: checked on the
+    densely integrated path of random (a third of them slow) starts, and it is far below
+    a_max near rest, where the coarse rollout needs it."""
+    from guard.dynamics import forward, local_accel
+    dt = 1e-3
+    P = param_vector(arm, lim, dt)
+    amax = P[C.P_AMAX]
+    rng = np.random.default_rng(11)
+    ratio_slow = []
+    for k in range(300):
+        q = rng.uniform(np.array(lim.q_min), np.array(lim.q_max))
+        slow = k % 3 == 0
+        v = rng.uniform(-1, 1, 2) * np.array(lim.v_max) * (1e-3 if slow else 1.0)
+        if slow:
+            # a held torque near the rest state's: gravity and a small acceleration
+            t = np.array(bias(P, *q, *v)) + rng.uniform(-0.02, 0.02, 2) * np.array(lim.tau_max)
+            t = np.clip(t, -np.array(lim.tau_max), np.array(lim.tau_max))
+        else:
+            t = rng.uniform(-1, 1, 2) * np.array(lim.tau_max)
+        A = np.array(local_accel(P, *q, *v, *t, dt, amax))
+        x = (q[0], q[1], v[0], v[1])
+        worst = np.abs(forward(P, *x, *t))
+        for _ in range(200):
+            x = zoh_step(P, *x, t[0], t[1], dt / 200, 1)[:4]
+            worst = np.maximum(worst, np.abs(forward(P, *x, *t)))
+        assert np.all(worst <= A * (1 + 1e-9) + 1e-12), (q, v, t, worst, A)
+        if slow:
+            ratio_slow.append(float(np.max(A)) / amax)
+    assert np.median(ratio_slow) < 0.2
 
 
 def test_backup_moves_a_resting_joint_only_away_from_its_limit():
