@@ -156,6 +156,16 @@ def backup_accel(P, q1, q2, v1, v2):
     blo = (min(tgt[0], 0.0), min(tgt[1], 0.0))
     bhi = (max(tgt[0], 0.0), max(tgt[1], 0.0))
     m11, m12, m22 = mass_matrix(P, q2)
+    # Most plan steps brake both joints fully: when the target itself is realizable it is
+    # the optimum (no penalty, and every point of B has a lesser reward), which the
+    # enumeration below would also return (up to its 1e-12 tie tolerance), at a quarter of
+    # its cost.
+    c1 = blo[0] if tgt[0] <= 0.0 else bhi[0]
+    c2 = blo[1] if tgt[1] <= 0.0 else bhi[1]
+    h1, h2 = bias(P, q1, q2, v1, v2)
+    if (abs(m11 * c1 + m12 * c2 + h1) <= P[P_TMAX1] * (1.0 + 1e-12)
+            and abs(m12 * c1 + m22 * c2 + h2) <= P[P_TMAX2] * (1.0 + 1e-12)):
+        return c1, c2
     s1, s2 = accel_scales(m11, m12, m22, P[P_TMAX1], P[P_TMAX2])
     wlo, whi = limit_weights(P, q1, q2, v1, v2, s1, s2)
     # Where the coupled limits cannot brake both joints fully, the joint whose stop needs

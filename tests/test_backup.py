@@ -233,6 +233,36 @@ def test_local_acceleration_bound_holds_along_the_dense_path(arm, lim):
     assert np.median(ratio_slow) < 0.2
 
 
+@pytest.mark.parametrize("arm,lim", ARMS)
+def test_L2_braking_fast_path_is_the_enumerations_answer(arm, lim):
+    """β returns its target at once when the target is realizable: the same point the full
+    enumeration of pick_accel returns (to its tie tolerance), on states that take the fast
+    path and states that do not."""
+    import guard.backup as B
+    for dt in (1e-3, 1e-2):
+        P = param_vector(arm, lim, dt)
+        rng = np.random.default_rng(5)
+        slow, quick = random_states(lim, rng, 200, speed=0.05), random_states(lim, rng, 200)
+        q, v = np.concatenate([slow[0], quick[0]]), np.concatenate([slow[1], quick[1]])
+        fast = 0
+        for (q1, q2), (v1, v2) in zip(q, v):
+            got = np.array(backup_accel(P, q1, q2, v1, v2))
+            tgt = B._braking_target(P, q1, q2, v1, v2)
+            blo = (min(tgt[0], 0.0), min(tgt[1], 0.0))
+            bhi = (max(tgt[0], 0.0), max(tgt[1], 0.0))
+            m11, m12, m22 = mass_matrix(P, q2)
+            h1, h2 = bias(P, q1, q2, v1, v2)
+            s1, s2 = B.accel_scales(m11, m12, m22, *lim.tau_max)
+            wlo, whi = B.limit_weights(P, q1, q2, v1, v2, s1, s2)
+            u1, u2 = B._urgency(P, q1, q2, v1, v2, s1, s2)
+            full = np.array(pick_accel(m11, m12, m22, h1, h2, *lim.tau_max, blo, bhi, wlo, whi,
+                                       (tgt[0] / u1, tgt[1] / u2)))
+            fast += bool(np.all(got == np.array(tgt)))
+            assert np.allclose(got, full, rtol=1e-9, atol=1e-9), (q1, q2, v1, v2, got, full)
+        # both paths exercised
+        assert 20 < fast < 380, fast
+
+
 def test_backup_moves_a_resting_joint_only_away_from_its_limit():
     """Joint 2 at rest 1 µrad below its upper limit while joint 1 brakes hard: through the
     coupling the backup may have to move joint 2, but never toward the limit."""
