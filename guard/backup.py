@@ -29,7 +29,7 @@ from .layout import (P_AMAX, P_B, P_BUF, P_CBRAKE, P_DG1, P_DG2, P_DT, P_G1, P_G
                      P_QMAX1, P_QMAX2, P_QMIN, P_QMIN1, P_QMIN2, P_ROBUST, P_TMAX1, P_TMAX2,
                      P_VDRIFT1, P_VDRIFT2, P_VMAX1, P_VMAX2, P_VREST)
 from .robust import (DEVIATION_PAD, ETA, buffer_push, drift_speed, model_deviation,
-                     rest_deviation, target_noise, worst_step)
+                     rest_deviation, target_noise, worst_push, worst_step)
 
 __all__ = ["pick_accel", "limit_weights", "backup_accel", "backup_torque", "holds", "settled",
            "rollout", "recovery_torque", "recovery_margin", "recovered",
@@ -374,16 +374,15 @@ def rollout(P, q1, q2, v1, v2, lag, p1, p2, slack=0.0):
         else:
             t1, t2 = p1, p2
             p1, p2 = _torque_of(P, q1, q2, v1, v2, a1, a2)
-        if P[P_ROBUST] == 0.0:
-            # coarse sub-steps, positions bounded for the fine grid's margin; a check that
-            # fails only for the widening is redone on the fine grid (half the cost of a
-            # plan step, the same answers on the paper runs)
-            c = coarse_step(P, q1, q2, v1, v2, t1, t2, P[P_DT], int(P[P_NCOARSE]),
-                            int(P[P_NSUB]), P[P_AMAX])
-            z = c[:8]
-            if c[8] and not _inside(P, z, mg):
-                z = worst_step(P, q1, q2, v1, v2, t1, t2, True)
-        else:
+        # coarse sub-steps, positions bounded for the fine grid's margin; a check that
+        # fails only for the widening is redone on the fine grid (docs/design.md §4.3)
+        d1 = d2 = 0.0
+        if P[P_ROBUST] != 0.0:
+            d1, d2 = worst_push(P, q1, q2, v1, v2, t1, t2, True)
+        c = coarse_step(P, q1, q2, v1, v2, t1, t2, P[P_DT], int(P[P_NCOARSE]),
+                        int(P[P_NSUB]), P[P_AMAX], d1, d2)
+        z = c[:8]
+        if c[8] and not _inside(P, z, mg):
             z = worst_step(P, q1, q2, v1, v2, t1, t2, True)
         if not _inside(P, z, mg):
             return False, j + 1

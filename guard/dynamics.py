@@ -121,7 +121,7 @@ def _monotone(v0, v1, ah):
 
 
 @njit(cache=True, inline="always")
-def local_accel(m, q1, q2, v1, v2, t1, t2, H, amax):
+def local_accel(m, q1, q2, v1, v2, t1, t2, H, amax, d1=0.0, d2=0.0):
     """Bounds ``(A1, A2)`` [rad/s²] on ``|q̈_i|`` over a held-torque sub-step of ``H`` from
     ``(q, v)``, each at most ``amax``.
 
@@ -130,7 +130,8 @@ def local_accel(m, q1, q2, v1, v2, t1, t2, H, amax):
     changes of ``M`` (``|∂M₁₁/∂q₂| ≤ 2|b|``, ``|∂M₁₂/∂q₂| ≤ |b|``), of gravity and of the
     Coriolis torque; ``|M⁻¹|`` is bounded by its largest entries over every posture
     (``P_MI*``). Near rest this is a few per cent of ``a_max``, where the reversal bound
-    matters (:func:`coarse_step`).
+    matters (:func:`coarse_step`). A constant ``d`` added to the acceleration (the
+    worst-case plant's) is added to the bound; ``amax`` must then bound ``|q̈ + d|``.
     """
     a1, a2 = forward(m, q1, q2, v1, v2, t1, t2)
     b = abs(m[P_B])
@@ -146,14 +147,14 @@ def local_accel(m, q1, q2, v1, v2, t1, t2, H, amax):
           + b * (d2 * (2.0 * V1 * V2 + V2 * V2)
                  + 2.0 * (dv * V2 + abs(v1) * dv) + dv * (V2 + abs(v2))))
     u2 = (b * d2 * abs(a1) + g2 * (d1 + d2) + b * (d2 * V1 * V1 + dv * (V1 + abs(v1))))
-    A1 = abs(a1) + m[P_MI11] * u1 + m[P_MI12] * u2
-    A2 = abs(a2) + m[P_MI12] * u1 + m[P_MI22] * u2
+    A1 = abs(a1 + d1) + m[P_MI11] * u1 + m[P_MI12] * u2
+    A2 = abs(a2 + d2) + m[P_MI12] * u1 + m[P_MI22] * u2
     return min(A1, amax), min(A2, amax)
 
 
 @njit(cache=True)
-def coarse_step(m, q1, q2, dq1, dq2, t1, t2, dt, ncoarse, nsub, amax):
-    """:func:`zoh_step` on ``ncoarse`` RK4 sub-steps, its position range valid on the grid
+def coarse_step(m, q1, q2, dq1, dq2, t1, t2, dt, ncoarse, nsub, amax, d1=0.0, d2=0.0):
+    """:func:`zoh_step_d` on ``ncoarse`` RK4 sub-steps, its position range valid on the grid
     of ``nsub``: returns ``(q1, q2, dq1, dq2, q1_lo, q1_hi, q2_lo, q2_hi, padded)``.
 
     A plan margin holds ``a_max h²/8`` for ``h = dt/nsub``, the most a joint goes beyond
@@ -166,14 +167,16 @@ def coarse_step(m, q1, q2, dq1, dq2, t1, t2, dt, ncoarse, nsub, amax):
     """
     H = dt / ncoarse
     hf = dt / nsub
+    # what the plan margin holds (the fine grid's reversal bound); |q̈ + d| ≤ amax + |d|
     base = amax * hf * hf / 8.0
+    amax = amax + max(abs(d1), abs(d2))
     lo1 = hi1 = q1
     lo2 = hi2 = q2
     pad1 = 0.0
     pad2 = 0.0
     for _ in range(ncoarse):
-        A1, A2 = local_accel(m, q1, q2, dq1, dq2, t1, t2, H, amax)
-        n1, n2, w1, w2 = _rk4(m, q1, q2, dq1, dq2, t1, t2, H, 0.0, 0.0)
+        A1, A2 = local_accel(m, q1, q2, dq1, dq2, t1, t2, H, amax, d1, d2)
+        n1, n2, w1, w2 = _rk4(m, q1, q2, dq1, dq2, t1, t2, H, d1, d2)
         if not _monotone(dq1, w1, A1 * H):
             pad1 = max(pad1, A1 * H * H / 8.0 - base)
         if not _monotone(dq2, w2, A2 * H):

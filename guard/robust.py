@@ -292,6 +292,14 @@ def worst_step(P, q1, q2, v1, v2, t1, t2, beta):
     nsub = int(P[P_NSUB])
     if P[P_ROBUST] == 0.0:
         return zoh_step(P, q1, q2, v1, v2, t1, t2, dt, nsub)
+    d1, d2 = worst_push(P, q1, q2, v1, v2, t1, t2, beta)
+    return zoh_step_d(P, q1, q2, v1, v2, t1, t2, dt, nsub, d1, d2)
+
+
+@njit(cache=True, inline="always")
+def worst_push(P, q1, q2, v1, v2, t1, t2, beta):
+    """The constant acceleration [rad/s²] :func:`worst_step` adds to the model's."""
+    dt = P[P_DT]
     a1, a2 = forward(P, q1, q2, v1, v2, t1, t2)
     e1, e2 = model_deviation(P, q1, q2, v1, v2, a1, a2)
     if beta:
@@ -302,7 +310,7 @@ def worst_step(P, q1, q2, v1, v2, t1, t2, beta):
     # limit: that is where it is pushed
     d1 = toward(P, q1, v1, 0, 10.0 * e1 * dt) * e1 * DEVIATION_PAD
     d2 = toward(P, q2, v2, 1, 10.0 * e2 * dt) * e2 * DEVIATION_PAD
-    return zoh_step_d(P, q1, q2, v1, v2, t1, t2, dt, nsub, d1, d2)
+    return d1, d2
 
 
 @njit(cache=True)
