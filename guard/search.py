@@ -570,7 +570,13 @@ def guard_kernel(P, q1, q2, dq1, dq2, tn1, tn2, qn1, qn2, pu1, pu2, timing, chai
     xj, bj = jacobi_world(P, s, pu1, pu2, timing)
     tc1 = _clip(tn1, -P[P_TMAX1], P[P_TMAX1])
     tc2 = _clip(tn2, -P[P_TMAX2], P[P_TMAX2])
-    if _accept_at(P, s, tc1, tc2, xj, bj, timing):
+    # A nominal torque beyond the limits is not passed clipped: clipping each joint alone
+    # changes the direction of the motion (the goal below keeps it). Passed clipped, it
+    # drove a joint to its speed limit in mode 0 while mode 1 aimed the other way, and the
+    # torque flipped every 3-4 steps (sine-low: 69 flips/s, excess 2.3e-2 rad; aimed at
+    # the goal: 17 flips/s, 7.9e-3 rad). The foil keeps the paper's clipped nominal.
+    saturated = tc1 != tn1 or tc2 != tn2
+    if (P[P_ROLLOUT] == 0.0 or not saturated) and _accept_at(P, s, tc1, tc2, xj, bj, timing):
         w1, w2 = _velocity_of(P, s, tc1, tc2)
         return tc1, tc2, MODE_NOMINAL, 0, w1, w2
     wt1, wt2 = target_velocity(P, s, tn1, tn2, qn1, qn2)
