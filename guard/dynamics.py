@@ -14,8 +14,8 @@ from numba import njit
 from .layout import P_A, P_B, P_D, P_G1, P_G2, P_MI11, P_MI12, P_MI22
 from .params import ArmParams
 
-__all__ = ["TwoLinkArm", "mass_matrix", "bias", "forward", "inverse", "zoh_step", "zoh_step_d", "coarse_step", "coarse_error", "local_accel",
-           "forward_kinematics", "posture_grid"]
+__all__ = ["TwoLinkArm", "mass_matrix", "bias", "forward", "inverse", "zoh_step", "zoh_step_d",
+           "coarse_step", "coarse_error", "local_accel", "forward_kinematics", "posture_grid"]
 
 
 @njit(cache=True, inline="always")
@@ -138,15 +138,16 @@ def local_accel(m, q1, q2, v1, v2, t1, t2, H, amax, d1=0.0, d2=0.0):
     g1 = abs(m[P_G1])
     g2 = abs(m[P_G2])
     dv = amax * H
-    d1 = abs(v1) * H + 0.5 * dv * H
-    d2 = abs(v2) * H + 0.5 * dv * H
+    # how far each joint moves over the sub-step [rad], and its fastest speed [rad/s]
+    x1 = abs(v1) * H + 0.5 * dv * H
+    x2 = abs(v2) * H + 0.5 * dv * H
     V1 = abs(v1) + dv
     V2 = abs(v2) + dv
     # torque change, per joint: (M0 − M(t)) a0, gravity, Coriolis
-    u1 = (b * d2 * (2.0 * abs(a1) + abs(a2)) + g1 * d1 + g2 * (d1 + d2)
-          + b * (d2 * (2.0 * V1 * V2 + V2 * V2)
+    u1 = (b * x2 * (2.0 * abs(a1) + abs(a2)) + g1 * x1 + g2 * (x1 + x2)
+          + b * (x2 * (2.0 * V1 * V2 + V2 * V2)
                  + 2.0 * (dv * V2 + abs(v1) * dv) + dv * (V2 + abs(v2))))
-    u2 = (b * d2 * abs(a1) + g2 * (d1 + d2) + b * (d2 * V1 * V1 + dv * (V1 + abs(v1))))
+    u2 = (b * x2 * abs(a1) + g2 * (x1 + x2) + b * (x2 * V1 * V1 + dv * (V1 + abs(v1))))
     A1 = abs(a1 + d1) + m[P_MI11] * u1 + m[P_MI12] * u2
     A2 = abs(a2 + d2) + m[P_MI12] * u1 + m[P_MI22] * u2
     return min(A1, amax), min(A2, amax)

@@ -236,8 +236,8 @@ def param_vector(arm: ArmParams, limits: Limits, dt: float,
         raise ValueError("the arm's inertia matrix is singular at some posture")
     P[L.P_MI11], P[L.P_MI12], P[L.P_MI22] = (x / det * (1 + 1e-12) for x in (d, d + b, a + 2 * b))
     P[L.P_NCOARSE] = rollout_substeps(P)
-    # The backup plan is integrated on this same grid: a coarser one broke the tail argument
-    # (docs/design.md §10).
+    # The backup plan's positions are bounded for this same grid's margin (a coarser check
+    # grid broke the tail argument, docs/design.md §10); it integrates on P_NCOARSE.
     P[L.P_CBRAKE] = 0.25
     P[L.P_VREST] = 1e-6
     P[L.P_HSTEPS] = min(20000, math.ceil(10.0 / dt))
