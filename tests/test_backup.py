@@ -201,14 +201,17 @@ def test_L4_coarse_rollout_step_is_accurate_and_bounds_the_dense_path(arm, lim, 
 
 
 @pytest.mark.parametrize("arm,lim", ARMS)
-def test_local_acceleration_bound_holds_along_the_dense_path(arm, lim):
-    """guard.dynamics.local_accel bounds |q̈| over a held-torque sub-step: checked on the
-    densely integrated path of random (a third of them slow) starts, and it is far below
-    a_max near rest, where the coarse rollout needs it."""
-    from guard.dynamics import forward, local_accel
+@pytest.mark.parametrize("push", [(0.0, 0.0), (3.0, -2.0)], ids=["model", "pushed"])
+def test_local_acceleration_bound_holds_along_the_dense_path(arm, lim, push):
+    """guard.dynamics.local_accel bounds |q̈| over a held-torque sub-step, also with a
+    constant push added (the worst-case plant's): checked on the densely integrated path of
+    random (a third of them slow) starts, and it is far below a_max near rest, where the
+    coarse rollout needs it."""
+    from guard.dynamics import forward, local_accel, zoh_step_d
     dt = 1e-3
     P = param_vector(arm, lim, dt)
-    amax = P[C.P_AMAX]
+    d = np.array(push)
+    amax = P[C.P_AMAX] + np.max(np.abs(d))
     rng = np.random.default_rng(11)
     ratio_slow = []
     for k in range(300):
@@ -221,12 +224,12 @@ def test_local_acceleration_bound_holds_along_the_dense_path(arm, lim):
             t = np.clip(t, -np.array(lim.tau_max), np.array(lim.tau_max))
         else:
             t = rng.uniform(-1, 1, 2) * np.array(lim.tau_max)
-        A = np.array(local_accel(P, *q, *v, *t, dt, amax))
+        A = np.array(local_accel(P, *q, *v, *t, dt, amax, *d))
         x = (q[0], q[1], v[0], v[1])
-        worst = np.abs(forward(P, *x, *t))
+        worst = np.abs(np.array(forward(P, *x, *t)) + d)
         for _ in range(200):
-            x = zoh_step(P, *x, t[0], t[1], dt / 200, 1)[:4]
-            worst = np.maximum(worst, np.abs(forward(P, *x, *t)))
+            x = zoh_step_d(P, *x, t[0], t[1], dt / 200, 1, *d)[:4]
+            worst = np.maximum(worst, np.abs(np.array(forward(P, *x, *t)) + d))
         assert np.all(worst <= A * (1 + 1e-9) + 1e-12), (q, v, t, worst, A)
         if slow:
             ratio_slow.append(float(np.max(A)) / amax)
