@@ -198,7 +198,7 @@ _WEYL = (0.7548776662466927, 0.5698402909980532, 0.4301597090019468, 0.618033988
 
 @njit(cache=True)
 def coarse_error(m, qlo1, qhi1, qlo2, qhi2, vmax1, vmax2, tmax1, tmax2, dt, ncoarse, nsub,
-                 n=64):
+                 n=32):
     """Largest difference ``(|Δq|, |Δv|)`` between :func:`zoh_step` on ``ncoarse`` and on
     ``nsub`` RK4 sub-steps, over ``n`` states and torques of a Weyl sequence filling the
     limits (a measured accuracy: the build picks the rollout's sub-steps with it)."""

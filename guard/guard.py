@@ -255,17 +255,25 @@ COARSE_TOLERANCE = 1e-9
 
 
 def rollout_substeps(P) -> int:
+    """:func:`_rollout_substeps`, kept per model, limits and δt (a host changing its step
+    back and forth, or a benchmark building many guards, measures each once)."""
+    return _rollout_substeps(tuple(float(P[f]) for f in (
+        L.P_A, L.P_B, L.P_D, L.P_G1, L.P_G2, L.P_QMIN1, L.P_QMAX1, L.P_QMIN2, L.P_QMAX2,
+        L.P_VMAX1, L.P_VMAX2, L.P_TMAX1, L.P_TMAX2, L.P_DT, L.P_NSUB)))
+
+
+@functools.lru_cache(maxsize=256)
+def _rollout_substeps(key) -> int:
     """RK4 sub-steps of a rollout step: the fewest, of sub-steps of at most 1 ms down to the
     fine grid's, whose measured difference to the fine grid (:func:`guard.dynamics.coarse_error`)
     is within :data:`COARSE_TOLERANCE` (the fine grid's count when none is). The fine grid
     still bounds the positions (:func:`guard.dynamics.coarse_step`, docs/design.md §4.3)."""
-    dt = P[L.P_DT]
-    nsub = int(P[L.P_NSUB])
+    m = np.array(key[:5])
+    qlo1, qhi1, qlo2, qhi2, vm1, vm2, tm1, tm2, dt, nsub = key[5:]
+    nsub = int(nsub)
     nc = max(1, math.ceil(dt / 1e-3 - 1e-9))
     while nc < nsub:
-        eq, ev = coarse_error(P, P[L.P_QMIN1], P[L.P_QMAX1], P[L.P_QMIN2], P[L.P_QMAX2],
-                              P[L.P_VMAX1], P[L.P_VMAX2], P[L.P_TMAX1], P[L.P_TMAX2], dt, nc,
-                              nsub)
+        eq, ev = coarse_error(m, qlo1, qhi1, qlo2, qhi2, vm1, vm2, tm1, tm2, dt, nc, nsub)
         if eq + ev * 1.0 <= COARSE_TOLERANCE:   # 1.0: one second of plan [s]
             return nc
         nc *= 2
