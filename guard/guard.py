@@ -15,7 +15,7 @@ from .dynamics import coarse_error, forward, posture_grid, zoh_step
 from .params import ArmParams, GuardParams, Limits
 from .backup import backup_torque, recovered, recovery_torque
 from .robust import fill_robust, model_deviation
-from .search import MODE_FALLBACK, computed_torque, guard_step
+from .search import MODE_FALLBACK, computed_torque, guard_step, inputs_ok
 
 #: Said when the declared uncertainty admits no tube (docs/design.md §11).
 UNPROVEN = ("the declared uncertainty admits no tube at this dt (guard.tube): the guard runs on "
@@ -359,6 +359,8 @@ class IntervalGuard:
         a = forward(P, q[0], q[1], 0.0, 0.0, 0.0, 0.0)
         model_deviation(P, q[0], q[1], 0.0, 0.0, *a)
         computed_torque(P, q[0], q[1], 0.0, 0.0, q[0], q[1], 0.0, 0.0, 0.0, 0.0)
+        inputs_ok(P, q[0], q[1], 0.0, 0.0, r, 0.0, 0.0, IMPOSSIBLE_POSITION, IMPOSSIBLE_SPEED,
+                  SPEED_TOLERANCE)
 
     def nominal(self, q, dq, ref: Reference) -> tuple[float, float]:
         """Computed-torque law (eq 4) on the guard's model [N·m]."""
@@ -389,11 +391,15 @@ class IntervalGuard:
         """
         use_tn = tau_nom is not None
         tn1, tn2 = tau_nom if use_tn else (0.0, 0.0)
-        kind, why = classify_inputs((q1, q2), (v1, v2), self.limits, self.params.noise_q,
-                                    self.params.noise_dq)
-        if kind != "bad" and not (math.isfinite(tn1) and math.isfinite(tn2)
-                                  and all(map(math.isfinite, r))):
-            kind, why = "bad", "non-finite reference or nominal torque"
+        kind, why = "ok", ""
+        # the common case in the kernel; the reason is worded only for the others
+        if not inputs_ok(self.P, q1, q2, v1, v2, r, float(tn1), float(tn2),
+                         IMPOSSIBLE_POSITION, IMPOSSIBLE_SPEED, SPEED_TOLERANCE):
+            kind, why = classify_inputs((q1, q2), (v1, v2), self.limits, self.params.noise_q,
+                                        self.params.noise_dq)
+            if kind != "bad" and not (math.isfinite(tn1) and math.isfinite(tn2)
+                                      and all(map(math.isfinite, r))):
+                kind, why = "bad", "non-finite reference or nominal torque"
         if kind == "bad":
             self._chained = False
             t1, t2 = self._safe_output((q1, q2), (v1, v2))

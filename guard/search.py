@@ -756,6 +756,31 @@ def _refine(P, s, cq, cv, g1, g2, b1, b2, boxes):
 
 
 @njit(cache=True)
+def inputs_ok(P, q1, q2, dq1, dq2, r, tn1, tn2, imp_q, imp_v, v_tol):
+    """True when a step's inputs need no classification: every value finite, each position
+    within the noise bound of its limits and each speed within ``v_max (1 + v_tol)`` plus
+    its noise bound (and within the impossible bounds ``imp_q`` [rad], ``imp_v`` × v_max).
+    Exactly the states :func:`guard.guard.classify_inputs` calls ``"ok"``; the guard calls
+    that (to word the reason) only when this is False."""
+    if not (math.isfinite(q1) and math.isfinite(q2) and math.isfinite(dq1)
+            and math.isfinite(dq2) and math.isfinite(tn1) and math.isfinite(tn2)):
+        return False
+    for k in range(r.size):
+        if not math.isfinite(r[k]):
+            return False
+    for i in range(2):
+        q = q1 if i == 0 else q2
+        v = dq1 if i == 0 else dq2
+        over = max(P[P_QMIN[i]] - q, q - P[P_QMAX[i]])
+        vm = P[P_VMAX1] if i == 0 else P[P_VMAX2]
+        if over > imp_q or abs(v) > imp_v * vm or over > P[P_NQ]:
+            return False
+        if abs(v) > vm * (1 + v_tol) + P[P_NDQ]:
+            return False
+    return True
+
+
+@njit(cache=True)
 def guard_step(P, q1, q2, dq1, dq2, r, tn1, tn2, use_tn, shift, pu1, pu2, timing, chained=False):
     """Clamp the measurement, form the nominal torque, run :func:`guard_kernel`.
 

@@ -231,3 +231,43 @@ def test_warmup_covers_every_specialization(params):
     simulate(g, plant, ref, 2e-3, 0.6, delay_steps=1)
     new = {k: (before.get(k, 0), n) for k, n in signatures().items() if n != before.get(k, 0)}
     assert not new, f"specializations met after warmup: {new}"
+
+
+@pytest.mark.parametrize("params", [GuardParams(), GuardParams(noise_q=1e-4, noise_dq=1e-3)],
+                         ids=["exact", "noise"])
+def test_kernel_input_check_agrees_with_classify_inputs(params):
+    """The step's compiled input check says "ok" exactly where classify_inputs does (the
+    guard words a reason only for the others), on states around every threshold."""
+    import warnings
+
+    from guard import layout as L
+    from guard.guard import (IMPOSSIBLE_POSITION, IMPOSSIBLE_SPEED, SPEED_TOLERANCE,
+                             classify_inputs)
+    from guard.search import inputs_ok
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        g = IntervalGuard(PAPER_ARM, PAPER_HIGH, 1e-3, params)
+    lim = PAPER_HIGH
+    rng = np.random.default_rng(3)
+    r = np.zeros(L.R_SIZE)
+    edges_q = [lim.q_max[0] + x for x in (0.0, 0.5 * params.noise_q, params.noise_q, 2e-4,
+                                         IMPOSSIBLE_POSITION, 2.0)] + [np.nan, np.inf]
+    edges_v = [lim.v_max[0] * (1 + SPEED_TOLERANCE) + params.noise_dq + x
+               for x in (-1e-9, 0.0, 1e-9)] + [IMPOSSIBLE_SPEED * lim.v_max[0] * 1.01, -np.inf]
+    kinds = set()
+    for k in range(600):
+        q = rng.uniform(np.array(lim.q_min) - 0.01, np.array(lim.q_max) + 0.01)
+        v = rng.uniform(-1.02, 1.02, 2) * np.array(lim.v_max)
+        if k % 3 == 0:
+            q[0] = edges_q[k % len(edges_q)]
+        if k % 5 == 0:
+            v[0] = edges_v[k % len(edges_v)]
+        kind, _ = classify_inputs(q, v, lim, params.noise_q, params.noise_dq)
+        kinds.add(kind)
+        fast = inputs_ok(g.P, q[0], q[1], v[0], v[1], r, 0.0, 0.0, IMPOSSIBLE_POSITION,
+                         IMPOSSIBLE_SPEED, SPEED_TOLERANCE)
+        assert fast == (kind == "ok"), (q, v, kind)
+    assert kinds == {"ok", "recover", "bad"}
+    r[2] = np.nan
+    assert not inputs_ok(g.P, 0.0, 0.0, 0.0, 0.0, r, 0.0, 0.0, IMPOSSIBLE_POSITION,
+                         IMPOSSIBLE_SPEED, SPEED_TOLERANCE)
