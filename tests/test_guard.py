@@ -268,6 +268,6 @@ def test_kernel_input_check_agrees_with_classify_inputs(params):
                          IMPOSSIBLE_SPEED, SPEED_TOLERANCE)
         assert fast == (kind == "ok"), (q, v, kind)
     assert kinds == {"ok", "recover", "bad"}
-    r[2] = np.nan
+    r[L.R_DQ1] = np.nan
     assert not inputs_ok(g.P, 0.0, 0.0, 0.0, 0.0, r, 0.0, 0.0, IMPOSSIBLE_POSITION,
                          IMPOSSIBLE_SPEED, SPEED_TOLERANCE)
