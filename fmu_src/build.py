@@ -19,7 +19,7 @@ FMUS = {"ArmGuard": "armguard_fmu.py", "TwoLinkArm": "twolinkarm_fmu.py", "Refer
 OPTIONS = dict(canGetAndSetFMUstate=True, canSerializeFMUstate=True,
                canHandleVariableCommunicationStepSize=True)
 
-__all__ = ["build_all", "build_fmu", "write_ssp", "FMUS"]
+__all__ = ["build_all", "build_fmu", "precompile", "write_ssp", "FMUS"]
 
 
 def _stage(tmp: Path, script: str) -> Path:
@@ -70,7 +70,10 @@ def _swap_wrapper(fmu: Path, name: str, lib: Path) -> None:
     tmp.replace(fmu)
 
 
-def build_fmu(name: str, dest: Path, wrapper: Path | None = None) -> Path:
+def build_fmu(name: str, dest: Path, wrapper: Path | None = None,
+              numba_cache: Path | None = None) -> Path:
+    """One FMU into ``dest``; ``numba_cache``: a folder of compiled kernels
+    (:func:`precompile`) shipped as ``resources/numba``."""
     from pythonfmu.builder import FmuBuilder
 
     script = FMUS[name]
@@ -78,11 +81,14 @@ def build_fmu(name: str, dest: Path, wrapper: Path | None = None) -> Path:
     with tempfile.TemporaryDirectory(prefix="armguard_build_") as t:
         tmp = Path(t)
         stage = _stage(tmp, script)
+        files = [stage / "fmu_common.py", stage / "guard"]
+        if numba_cache is not None and name in SHIP_KERNELS:
+            shutil.copytree(numba_cache, stage / "numba")
+            files.append(stage / "numba")
         sys.path.insert(0, str(stage))
         try:
             # First pass without documentation to read the variable table back.
-            fmu = FmuBuilder.build_FMU(stage / script, dest=tmp,
-                                       project_files=[stage / "fmu_common.py", stage / "guard"], **OPTIONS)
+            fmu = FmuBuilder.build_FMU(stage / script, dest=tmp, project_files=files, **OPTIONS)
             from xml.etree import ElementTree as ET
             with zipfile.ZipFile(fmu) as z:
                 root = ET.fromstring(z.read("modelDescription.xml"))
@@ -93,8 +99,7 @@ def build_fmu(name: str, dest: Path, wrapper: Path | None = None) -> Path:
             doc = tmp / "doc"
             _documentation(doc, name, xml_vars, root.get("description", ""))
             out = FmuBuilder.build_FMU(stage / script, dest=dest / f"{name}.fmu",
-                                       project_files=[stage / "fmu_common.py", stage / "guard"],
-                                       documentation_folder=doc, **OPTIONS)
+                                       project_files=files, documentation_folder=doc, **OPTIONS)
             if wrapper is not None:
                 _swap_wrapper(Path(out), name, wrapper)
         finally:
@@ -168,30 +173,63 @@ def write_ssp(dest: Path, fmu_dir: Path, delay_steps: int = 1) -> Path:
 
 def build_all(dest: Path | None = None, warm: bool = True) -> list[Path]:
     """Build the three FMUs and the SSP into ``dest`` (default :func:`fmu_src.fmu_dir`);
-    ``warm``: then compile the shipped guard once (:func:`warm_cache`)."""
+    ``warm``: compile the kernels first (:func:`precompile`) and ship them, so that a host's
+    first instantiation loads them instead of compiling."""
     from . import fmu_dir
     from .wrapper import patched_wrapper
 
     dest = fmu_dir(dest)
     lib = patched_wrapper()
-    out = [build_fmu(n, dest, lib) for n in FMUS]
+    with tempfile.TemporaryDirectory(prefix="armguard_kernels_") as t:
+        cache = precompile(Path(t)) if warm else None
+        out = [build_fmu(n, dest, lib, cache) for n in FMUS]
     out.append(write_ssp(dest, dest))
-    if warm:
-        warm_cache(dest)
     return out
 
 
-def warm_cache(dest: Path) -> float:
-    """Instantiate ``ArmGuard.fmu`` once in a plain fmpy process, so that the numba cache of
-    the guard it ships (``~/.cache/armguard``) is compiled at build time, not at a host's
-    first instantiation (~20 s cold, ~1 s cached; docs/design.md §10). Returns seconds."""
+#: The FMUs whose adapters call compiled kernels (the reference is plain Python).
+SHIP_KERNELS = ("ArmGuard", "TwoLinkArm")
+
+#: Run in a fresh process on a copy of ``guard``: every kernel an FMU can call, each with
+#: the argument types the adapters pass (the guard's own warmup covers a step's kernels; a
+#: declared noise builds a tube, declared parameters the worst-case rollout).
+_PRECOMPILE = """
+import guard, sys
+from pathlib import Path
+assert Path(guard.__file__).parent == Path(sys.argv[1]), guard.__file__
+from guard import GuardParams, IntervalGuard, PAPER_ARM, PAPER_HIGH
+from guard.sim import Plant
+for gp in (GuardParams(), GuardParams(noise_q=1e-4, noise_dq=1e-3),
+           GuardParams(param_uncertainty=0.05),
+           GuardParams(param_uncertainty=0.05, noise_q=1e-4, noise_dq=1e-3)):
+    IntervalGuard(PAPER_ARM, PAPER_HIGH, 1e-3, gp).warmup()
+Plant(PAPER_ARM, PAPER_HIGH, (0.0, 0.0), (0.0, 0.0)).step((0.0, 0.0), 1e-4)
+"""
+
+
+def precompile(work: Path) -> Path:
+    """Compile the kernels of a copy of ``guard`` for a generic x86-64 CPU into
+    ``work/cache`` and return the folder of its files (``guard/_cache.py``: keyed by
+    content, so the copy an FMU ships finds them). Takes as long as a cold start."""
+    import os
     import subprocess
     import time
+
+    src = work / "src"
+    shutil.copytree(ROOT / "guard", src / "guard",
+                    ignore=shutil.ignore_patterns("__pycache__", "*.pyc", "*.nbi", "*.nbc"))
+    env = {k: v for k, v in os.environ.items() if k not in ("NUMBA_CACHE_DIR", "PYTHONPATH")}
+    env.update(NUMBA_CPU_NAME="generic", ARMGUARD_NUMBA_ROOT=str(work / "cache"))
     t0 = time.perf_counter()
-    code = ("from fmpy import simulate_fmu; simulate_fmu(%r, stop_time=0.002, step_size=0.001)"
-            % str(Path(dest) / "ArmGuard.fmu"))
-    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=900)
+    print("armguard build: compiling the kernels the FMUs ship (a cold start, 1-2 min) ...",
+          file=sys.stderr, flush=True)
+    r = subprocess.run([sys.executable, "-c", _PRECOMPILE, str(src / "guard")], cwd=src,
+                       env=env, capture_output=True, text=True, timeout=1800)
     if r.returncode != 0:
-        import warnings
-        warnings.warn(f"warming the FMU's numba cache failed: {r.stderr[-300:]}")
-    return time.perf_counter() - t0
+        raise RuntimeError(f"compiling the kernels failed: {r.stderr[-2000:]}")
+    found = sorted((work / "cache").glob("*/guard-generic"))
+    if len(found) != 1:
+        raise RuntimeError(f"expected one compiled kernel folder, found {found}")
+    print(f"armguard build: kernels compiled in {time.perf_counter() - t0:.0f} s",
+          file=sys.stderr, flush=True)
+    return found[0]

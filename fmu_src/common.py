@@ -21,11 +21,14 @@ def _cache_root() -> str:
 
 def numba_cache_dir() -> str:
     """Make the shipped ``guard`` library importable from a stable place, with a persistent
-    numba cache.
+    numba cache seeded from the one the FMU ships.
 
-    Each instantiation extracts the FMU to a fresh folder, and numba keys its cache by the
-    source path: imported from there, the kernels would recompile (~15 s) every time
-    (docs/design.md §10). So the shipped copy (``resources/guard``) is copied once to
+    ``armguard build`` compiles every kernel for a generic x86-64 CPU and ships that cache
+    (``resources/numba``, docs/design.md §9). A host process that has not loaded numba yet is
+    set to compile for that CPU (``NUMBA_CPU_NAME=generic``, unless the host chose one) and
+    the shipped files are copied into ``~/.cache/armguard``, where ``guard``'s content-keyed
+    cache (``guard/_cache.py``) finds them: the first instantiation loads instead of
+    compiling for a minute or two. The shipped library (``resources/guard``) is copied once to
     ``~/.cache/armguard/lib/<content hash>/guard`` and imported from there. A ``guard``
     already imported by the host process (our own fmpy master) is left as it is.
     """
@@ -39,23 +42,42 @@ def numba_cache_dir() -> str:
     os.environ["NUMBA_CACHE_DIR"] = d
     if "guard" in sys.modules:
         return d
-    shipped = os.path.join(os.path.dirname(os.path.abspath(__file__)), "guard")
-    if os.path.isdir(shipped):
-        h = hashlib.sha256()
-        for name in sorted(os.listdir(shipped)):
-            if name.endswith(".py"):
-                with open(os.path.join(shipped, name), "rb") as f:
-                    h.update(name.encode() + f.read())
-        lib = os.path.join(root, "lib", h.hexdigest()[:16])
-        if not os.path.isdir(os.path.join(lib, "guard")):
-            tmp = lib + f".tmp{os.getpid()}"
-            shutil.copytree(shipped, os.path.join(tmp, "guard"),
-                            ignore=shutil.ignore_patterns("__pycache__"))
-            try:
-                os.rename(tmp, lib)
-            except OSError:  # another process got there first
-                shutil.rmtree(tmp, ignore_errors=True)
-        sys.path.insert(0, lib)
+    here = os.path.dirname(os.path.abspath(__file__))
+    shipped = os.path.join(here, "guard")
+    if not os.path.isdir(shipped):
+        return d
+    h = hashlib.sha256()   # guard._cache.source_hash, which cannot be imported before this
+    for name in sorted(os.listdir(shipped)):
+        if name.endswith(".py"):
+            with open(os.path.join(shipped, name), "rb") as f:
+                h.update(name.encode() + f.read())
+    key = h.hexdigest()[:16]
+    if "numba" not in sys.modules and "NUMBA_CPU_NAME" not in os.environ:
+        os.environ["NUMBA_CPU_NAME"] = "generic"
+    prebuilt = os.path.join(here, "numba")
+    if os.environ.get("NUMBA_CPU_NAME") == "generic" and os.path.isdir(prebuilt):
+        vroot = os.environ.get("ARMGUARD_NUMBA_ROOT") or d
+        target = os.path.join(vroot, key, "guard-generic")
+        try:
+            os.makedirs(target, exist_ok=True)
+            for name in os.listdir(prebuilt):
+                dst = os.path.join(target, name)
+                if not os.path.exists(dst):
+                    tmp = f"{dst}.tmp{os.getpid()}"
+                    shutil.copyfile(os.path.join(prebuilt, name), tmp)
+                    os.replace(tmp, dst)
+        except OSError:
+            pass   # not writable: the kernels compile, as without a shipped cache
+    lib = os.path.join(root, "lib", key)
+    if not os.path.isdir(os.path.join(lib, "guard")):
+        tmp = lib + f".tmp{os.getpid()}"
+        shutil.copytree(shipped, os.path.join(tmp, "guard"),
+                        ignore=shutil.ignore_patterns("__pycache__"))
+        try:
+            os.rename(tmp, lib)
+        except OSError:  # another process got there first
+            shutil.rmtree(tmp, ignore_errors=True)
+    sys.path.insert(0, lib)
     return d
 
 

@@ -4,9 +4,7 @@ Interval analysis over critically damped stopping paths (Wang et al., "Dynamic
 Interference Avoidance of 2-DOF Robot Arms Using Interval Analysis"), made sound:
 outward rounding, both limits and directions, current-step torque, exact ZOH prediction.
 """
-import hashlib as _hashlib
 import os as _os
-from pathlib import Path as _Path
 
 
 def _numba_cache_per_source_version() -> None:
@@ -21,16 +19,18 @@ def _numba_cache_per_source_version() -> None:
     it is remembered in ``ARMGUARD_NUMBA_ROOT`` so that a child process (a Dask worker, an
     FMU host) that imports ``guard`` again lands in the same folder instead of nesting one.
     """
-    h = _hashlib.sha256()
-    for p in sorted(_Path(__file__).parent.glob("*.py")):
-        h.update(p.name.encode() + p.read_bytes())
+    from ._cache import install, source_hash
+
+    h = source_hash()
     root = (_os.environ.get("ARMGUARD_NUMBA_ROOT") or _os.environ.get("NUMBA_CACHE_DIR")
             or _os.path.join(_os.environ.get("XDG_CACHE_HOME", _os.path.expanduser("~/.cache")),
                              "armguard", "numba"))
     _os.environ["ARMGUARD_NUMBA_ROOT"] = root
-    _os.environ["NUMBA_CACHE_DIR"] = _os.path.join(root, h.hexdigest()[:16])
+    _os.environ["NUMBA_CACHE_DIR"] = _os.path.join(root, h[:16])
     import numba.core.config as _cfg
     _cfg.reload_config()
+    # keyed by content, not path: any copy of these sources (an FMU's) finds the same cache
+    install(_os.environ["NUMBA_CACHE_DIR"], h)
 
 
 _numba_cache_per_source_version()

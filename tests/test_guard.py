@@ -179,6 +179,35 @@ def test_numba_cache_folder_is_shared_with_child_processes_not_nested():
     assert os.path.dirname(here) == os.environ["ARMGUARD_NUMBA_ROOT"]
 
 
+def test_numba_cache_is_keyed_by_content_not_by_path(tmp_path):
+    """A copy of ``guard`` at another path, its files newer, loads what the first compiled
+    (``guard/_cache.py``): an FMU's extracted copy finds the cache it ships."""
+    import os
+    import shutil
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    import guard
+    code = ("import sys, guard; from pathlib import Path; "
+            "assert Path(guard.__file__).parent.parent == Path(sys.argv[1]), guard.__file__; "
+            "from guard.dynamics import mass_matrix; import numpy as np; "
+            "from guard.guard import param_vector; from guard import PAPER_ARM, PAPER_HIGH; "
+            "mass_matrix(param_vector(PAPER_ARM, PAPER_HIGH, 1e-3), 0.3); "
+            "print(sum(mass_matrix.stats.cache_misses.values()), "
+            "sum(mass_matrix.stats.cache_hits.values()))")
+    src = Path(guard.__file__).parent
+    env = {k: v for k, v in os.environ.items() if k not in ("NUMBA_CACHE_DIR", "PYTHONPATH")}
+    env["ARMGUARD_NUMBA_ROOT"] = str(tmp_path / "cache")
+    counts = []
+    for name in ("a", "b"):
+        shutil.copytree(src, tmp_path / name / "guard", ignore=shutil.ignore_patterns("__pycache__"))
+        out = subprocess.run([sys.executable, "-c", code, str(tmp_path / name)], cwd=tmp_path / name,
+                             env=env, capture_output=True, text=True, check=True).stdout.split()
+        counts.append(tuple(map(int, out)))
+    assert counts == [(1, 0), (0, 1)]
+
+
 def test_fast_path_equals_the_record_api():
     """``step_raw`` (the FMU's path) and ``step`` give the same torques, modes and memory."""
     from guard.guard import fill_reference
