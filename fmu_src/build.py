@@ -203,7 +203,9 @@ for gp in (GuardParams(), GuardParams(noise_q=1e-4, noise_dq=1e-3),
            GuardParams(param_uncertainty=0.05),
            GuardParams(param_uncertainty=0.05, noise_q=1e-4, noise_dq=1e-3)):
     IntervalGuard(PAPER_ARM, PAPER_HIGH, 1e-3, gp).warmup()
-Plant(PAPER_ARM, PAPER_HIGH, (0.0, 0.0), (0.0, 0.0)).step((0.0, 0.0), 1e-4)
+plant = Plant(PAPER_ARM, PAPER_HIGH, (0.0, 0.0), (0.0, 0.0))
+plant.step((0.0, 0.0), 1e-4)
+plant.tip()
 """
 
 
