@@ -8,7 +8,7 @@ from fmu_common import ArmguardSlave, arm_and_limits, declare_arm, guard_params,
 
 numba_cache_dir()
 
-from guard.guard import UNPROVEN, fill_reference  # noqa: E402
+from guard.guard import UNPROVEN  # noqa: E402
 
 _INPUTS = (("q1", "rad", "measured angle of joint 1"), ("q2", "rad", "measured angle of joint 2"),
            ("dq1", "rad/s", "measured speed of joint 1"), ("dq2", "rad/s", "measured speed of joint 2"),
@@ -48,7 +48,6 @@ class ArmGuard(ArmguardSlave):
         self._guard = None
         self._built = {}   # step size [s] -> guard built for it (a host may alternate)
         self._last_mode = 0
-        self._r = None
 
     def initialized(self) -> bool:
         return self._guard is not None
@@ -68,9 +67,6 @@ class ArmGuard(ArmguardSlave):
             self._built = {self._guard.dt: self._guard}
             if self._guard.certificate == "worst-case rollout":
                 self.warn(UNPROVEN)
-            import numpy as np
-            from guard.layout import R_SIZE
-            self._r = np.zeros(R_SIZE)   # reused every step: the guard's fast path reads it
         except Exception as e:  # noqa: BLE001
             self._guard = None
             self.error(f"ArmGuard: bad parameters: {e}")
@@ -112,12 +108,13 @@ class ArmGuard(ArmguardSlave):
                 return True
             if abs(step_size - self._guard.dt) > 1e-12 * max(1.0, step_size):
                 self._rebuild(step_size)
-            r, h = self._r, self._guard.dt
-            fill_reference(r, self.q1_ref, self.q2_ref, self.dq1_ref, self.dq2_ref,
-                           self.ddq1_ref, self.ddq2_ref, h)
             tn = (self.tau1_nom, self.tau2_nom) if self.use_nominal_input else None
-            t1, t2, mode, boxes, _, _, _, note = self._guard.step_raw(
-                float(self.q1), float(self.q2), float(self.dq1), float(self.dq2), r, tn)
+            # one compiled call for a step with nothing to classify (guard.step_inputs);
+            # float(): an int here would be a numba signature of its own (a compile)
+            t1, t2, mode, boxes, _, _, _, note = self._guard.step_inputs(
+                float(self.q1), float(self.q2), float(self.dq1), float(self.dq2),
+                float(self.q1_ref), float(self.q2_ref), float(self.dq1_ref),
+                float(self.dq2_ref), float(self.ddq1_ref), float(self.ddq2_ref), tn)
             self.tau1, self.tau2, self.mode, self.boxes = t1, t2, mode, boxes
             if mode == 3:
                 self.warn(f"ArmGuard at t={current_time:.6g}: bad input: {note}; safe output (mode 3)")

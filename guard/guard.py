@@ -15,7 +15,7 @@ from .dynamics import coarse_error, forward, posture_grid, zoh_step
 from .params import ArmParams, GuardParams, Limits
 from .backup import backup_torque, recovered, recovery_torque
 from .robust import fill_robust, model_deviation
-from .search import MODE_FALLBACK, computed_torque, guard_step, inputs_ok
+from .search import MODE_FALLBACK, checked_step, computed_torque, fill_ref, guard_step, inputs_ok
 
 #: Said when the declared uncertainty admits no tube (docs/design.md §11).
 UNPROVEN = ("the declared uncertainty admits no tube at this dt (guard.tube): the guard runs on "
@@ -172,14 +172,10 @@ def classify_inputs(q, dq, limits: Limits, noise_q: float = 0.0,
 
 def fill_reference(r, q1, q2, dq1, dq2, ddq1, ddq2, dt, qn1=None, qn2=None) -> None:
     """Write a reference into the kernels' vector ``r`` (:data:`guard.layout.REF_FIELDS`);
-    without ``qn`` the position one step on is extrapolated with the acceleration."""
-    r[L.R_Q1], r[L.R_Q2] = q1, q2
-    r[L.R_DQ1], r[L.R_DQ2] = dq1, dq2
-    r[L.R_DDQ1], r[L.R_DDQ2] = ddq1, ddq2
-    if qn1 is None:
-        r[L.R_QN1] = q1 + dt * dq1 + 0.5 * dt * dt * ddq1
-        r[L.R_QN2] = q2 + dt * dq2 + 0.5 * dt * dt * ddq2
-    else:
+    without ``qn`` the position one step on is extrapolated with the acceleration
+    (:func:`guard.search.fill_ref`, the kernels' own)."""
+    fill_ref(r, float(q1), float(q2), float(dq1), float(dq2), float(ddq1), float(ddq2), float(dt))
+    if qn1 is not None:
         r[L.R_QN1], r[L.R_QN2] = qn1, qn2
 
 
@@ -352,6 +348,10 @@ class IntervalGuard:
                            chained)
                 guard_step(P, self.limits.q_max[0] - 1e-3, q[1], 0.5, 0.0, r, 1e3, 0.0, True,
                            0.0, 0.0, 0.0, timing, chained)
+                checked_step(P, q[0], q[1], 0.0, 0.0, q[0], q[1], 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
+                             False, 0.0, 0.0, timing, chained, IMPOSSIBLE_POSITION,
+                             IMPOSSIBLE_SPEED, SPEED_TOLERANCE)
+        fill_ref(r, q[0], q[1], 0.0, 0.0, 0.0, 0.0, self.dt)
         backup_torque(P, q[0], q[1], 0.0, 0.0)
         recovered(P, q[0], q[1])
         recovery_torque(P, q[0], q[1], 0.0, 0.0)
@@ -371,14 +371,44 @@ class IntervalGuard:
         """Torque to hold over ``[t, t + δt]`` given the state and reference at ``t``."""
         q1, q2 = float(state.q[0]), float(state.q[1])
         v1, v2 = float(state.dq[0]), float(state.dq[1])
-        r = self._r
-        qn = (None, None) if ref.q_next is None else (ref.q_next[0], ref.q_next[1])
-        fill_reference(r, ref.q[0], ref.q[1], ref.dq[0], ref.dq[1], ref.ddq[0], ref.ddq[1],
-                       self.dt, *qn)
         tn = None if ref.tau_nom is None else (float(ref.tau_nom[0]), float(ref.tau_nom[1]))
-        t1, t2, mode, boxes, raw1, raw2, decide, note = self.step_raw(q1, q2, v1, v2, r, tn)
+        if ref.q_next is None:
+            t1, t2, mode, boxes, raw1, raw2, decide, note = self.step_inputs(
+                q1, q2, v1, v2, float(ref.q[0]), float(ref.q[1]), float(ref.dq[0]),
+                float(ref.dq[1]), float(ref.ddq[0]), float(ref.ddq[1]), tn)
+        else:
+            r = self._r
+            fill_reference(r, ref.q[0], ref.q[1], ref.dq[0], ref.dq[1], ref.ddq[0], ref.ddq[1],
+                           self.dt, ref.q_next[0], ref.q_next[1])
+            t1, t2, mode, boxes, raw1, raw2, decide, note = self.step_raw(q1, q2, v1, v2, r, tn)
         return Command(np.array((t1, t2)), _MODES[mode], boxes, np.array((raw1, raw2)), note,
                        decide)
+
+    def step_inputs(self, q1: float, q2: float, v1: float, v2: float, qr1: float, qr2: float,
+                    dqr1: float, dqr2: float, ddqr1: float, ddqr2: float,
+                    tau_nom: tuple | None = None) -> tuple:
+        """:meth:`step_raw` with the reference at t as numbers (``q_ref`` [rad], ``dq_ref``
+        [rad/s], ``ddq_ref`` [rad/s²]; the position one step on extrapolated): the FMU's
+        path. A step with nothing to classify, remember or predict first (inputs ok, not
+        recovering, master ordering known, no pending torque) is one compiled call
+        (:func:`guard.search.checked_step`, ~1 µs of glue); every other step goes through
+        :meth:`step_raw`, with the same answer."""
+        use_tn = tau_nom is not None
+        if not (self._recovering or self._pending or self.timing == 1):
+            tn1, tn2 = tau_nom if use_tn else (0.0, 0.0)
+            t0 = time.perf_counter_ns()
+            t1, t2, mode, boxes, raw1, raw2 = checked_step(
+                self.P, q1, q2, v1, v2, qr1, qr2, dqr1, dqr2, ddqr1, ddqr2, float(tn1),
+                float(tn2), use_tn, *self._last, self.timing, self._chained,
+                IMPOSSIBLE_POSITION, IMPOSSIBLE_SPEED, SPEED_TOLERANCE)
+            if mode >= 0:
+                decide = (time.perf_counter_ns() - t0) * 1e-3
+                self._chained = mode != MODE_FALLBACK or self._chained
+                self._remember(q1, q2, v1, v2, t1, t2)
+                return t1, t2, mode, boxes, raw1, raw2, decide, ""
+        r = self._r
+        fill_reference(r, qr1, qr2, dqr1, dqr2, ddqr1, ddqr2, self.dt)
+        return self.step_raw(q1, q2, v1, v2, r, tau_nom)
 
     def step_raw(self, q1: float, q2: float, v1: float, v2: float, r: np.ndarray,
                  tau_nom: tuple | None = None) -> tuple:

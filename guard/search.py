@@ -41,7 +41,7 @@ from .layout import (P_BUDGET, P_DT, P_EPS, P_KP, P_KV, P_LSITER, P_MGRID, P_MHA
                      P_NDQ, P_ROBUST, P_TOK,
                      P_MSTOP, P_NQ, P_NSUB, P_OBJ, P_QMAX, P_QMAX1, P_QMAX2, P_QMIN, P_QMIN1, P_QMIN2,
                      P_REFINE, P_ROLLOUT, P_TMAX, P_TMAX1, P_TMAX2, P_VMAX1, P_VMAX2,
-                     R_DDQ1, R_DDQ2, R_DQ1, R_DQ2, R_Q1, R_Q2, R_QN1, R_QN2)
+                     R_DDQ1, R_DDQ2, R_DQ1, R_DQ2, R_Q1, R_Q2, R_QN1, R_QN2, R_SIZE)
 
 #: A new action's tube plan starts this many noise bounds wider (:func:`guard.tube.tube_accept`).
 TUBE_GROW = 2.0
@@ -811,3 +811,32 @@ def guard_step(P, q1, q2, dq1, dq2, r, tn1, tn2, use_tn, shift, pu1, pu2, timing
     if mode == MODE_NOMINAL:
         return t1, t2, mode, boxes, tn1, tn2
     return t1, t2, mode, boxes, t1, t2
+
+
+@njit(cache=True)
+def fill_ref(r, q1, q2, dq1, dq2, ddq1, ddq2, dt):
+    """Write a reference at t into ``r`` (:data:`guard.layout.REF_FIELDS`), the position one
+    step on extrapolated with the acceleration."""
+    r[R_Q1] = q1
+    r[R_Q2] = q2
+    r[R_DQ1] = dq1
+    r[R_DQ2] = dq2
+    r[R_DDQ1] = ddq1
+    r[R_DDQ2] = ddq2
+    r[R_QN1] = q1 + dt * dq1 + 0.5 * dt * dt * ddq1
+    r[R_QN2] = q2 + dt * dq2 + 0.5 * dt * dt * ddq2
+
+
+@njit(cache=True)
+def checked_step(P, q1, q2, dq1, dq2, qr1, qr2, dqr1, dqr2, ddqr1, ddqr2, tn1, tn2, use_tn,
+                 pu1, pu2, timing, chained, imp_q, imp_v, v_tol):
+    """:func:`inputs_ok`, then :func:`guard_step` with no extrapolation, in one call: the
+    reference comes as numbers (at t), so a host calling at every period crosses into
+    compiled code once. Returns :func:`guard_step`'s tuple, or mode −1 (and nothing done)
+    when the inputs need :func:`guard.guard.classify_inputs`."""
+    r = np.empty(R_SIZE)
+    fill_ref(r, qr1, qr2, dqr1, dqr2, ddqr1, ddqr2, P[P_DT])
+    if not inputs_ok(P, q1, q2, dq1, dq2, r, tn1, tn2, imp_q, imp_v, v_tol):
+        return 0.0, 0.0, -1, 0, 0.0, 0.0
+    return guard_step(P, q1, q2, dq1, dq2, r, tn1, tn2, use_tn, 0.0, pu1, pu2, timing, chained)
+

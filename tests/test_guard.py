@@ -208,6 +208,39 @@ def test_numba_cache_is_keyed_by_content_not_by_path(tmp_path):
     assert counts == [(1, 0), (0, 1)]
 
 
+@pytest.mark.parametrize("limits", [PAPER_HIGH, PAPER_LOW])
+def test_one_call_path_equals_step_raw(limits):
+    """``step_inputs`` (the FMU's path: one compiled call when there is nothing to classify,
+    remember or predict first) gives ``step_raw``'s torques, modes, boxes, notes and memory on
+    a closed loop that identifies the ordering, meets a non-finite and a beyond-limit
+    measurement, and recovers."""
+    from guard.guard import fill_reference
+    from guard.layout import R_SIZE
+    a = IntervalGuard(PAPER_ARM, limits, 1e-3)
+    b = IntervalGuard(PAPER_ARM, limits, 1e-3)
+    ref = PaperReference()
+    plant = Plant(PAPER_ARM, limits, ref(0.0)[0], ref(0.0)[1])
+    r = np.zeros(R_SIZE)
+    fast = modes = 0
+    seen = set()
+    for k in range(2500):
+        q, dq, ddq = ref(1e-3 * k)
+        x = (float(plant.q[0]), float(plant.q[1]), float(plant.dq[0]), float(plant.dq[1]))
+        if k == 1200:
+            x = (math.nan, x[1], x[2], x[3])
+        if k == 1500:
+            x = (limits.q_max[0] + 0.01, x[1], 0.5, x[3])
+        fill_reference(r, *q, *dq, *ddq, 1e-3)
+        ra = a.step_raw(*x, r)
+        fast += not (b._recovering or b._pending or b.timing == 1)
+        rb = b.step_inputs(*x, *map(float, (*q, *dq, *ddq)))
+        assert ra[:6] == rb[:6] and ra[7] == rb[7], k
+        assert a.memory() == b.memory(), k
+        seen.add(ra[2])
+        plant.step(ra[:2], 1e-3)
+    assert fast > 2000 and {0, 1, 3, 4} <= seen, (fast, seen)
+
+
 def test_fast_path_equals_the_record_api():
     """``step_raw`` (the FMU's path) and ``step`` give the same torques, modes and memory."""
     from guard.guard import fill_reference
