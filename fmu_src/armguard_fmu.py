@@ -103,11 +103,13 @@ class ArmGuard(ArmguardSlave):
             if self._guard is None:
                 self._set_safe("not initialized (bad parameters)")
                 return True
-            if not (isinstance(step_size, float) and math.isfinite(step_size) and step_size > 0):
-                self._set_safe(f"communication step {step_size!r}")
-                return True
-            if abs(step_size - self._guard.dt) > 1e-12 * max(1.0, step_size):
-                self._rebuild(step_size)
+            if step_size != self._guard.dt:   # the common case is exact equality: one test
+                if not (isinstance(step_size, float) and math.isfinite(step_size)
+                        and step_size > 0):
+                    self._set_safe(f"communication step {step_size!r}")
+                    return True
+                if abs(step_size - self._guard.dt) > 1e-12 * max(1.0, step_size):
+                    self._rebuild(step_size)
             tn = (self.tau1_nom, self.tau2_nom) if self.use_nominal_input else None
             # one compiled call for a step with nothing to classify (guard.step_inputs);
             # float(): an int here would be a numba signature of its own (a compile)
