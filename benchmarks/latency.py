@@ -4,7 +4,8 @@ run on this machine.
     python benchmarks/latency.py [--repeat 3] [--json reports/latency.json]
 
 1. Start-up: a fresh process importing ``guard`` and running one step, with an empty numba
-   cache (compile) and with the cache that run wrote.
+   cache (compile) and with the cache that run wrote; and a fresh process with an empty
+   cache home instantiating ``ArmGuard.fmu`` (the FMUs must be built: its kernels ship).
 2. Python API, paper-high and paper-low at 1 ms, closed loop: per method the whole
    ``step()`` call and the decision alone (guard kernel, QP solve call), p50/p99/max; the
    bare OSQP solve of the 2-variable QP timed beside them.
@@ -39,6 +40,21 @@ def startup(cache_dir: str | None) -> float:
     if cache_dir:
         env["NUMBA_CACHE_DIR"] = cache_dir
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, cwd=ROOT)
+    return float(r.stdout.strip().splitlines()[-1])
+
+
+def fmu_startup(fmu: Path) -> float:
+    """Seconds for a fresh process with an empty cache home to instantiate, initialize and
+    step ``ArmGuard.fmu`` once (the kernels it ships are loaded, not compiled)."""
+    import tempfile
+    code = ("import time,sys;t=time.perf_counter();from fmpy import simulate_fmu;"
+            "simulate_fmu(sys.argv[1],stop_time=0.001,step_size=0.001);print(time.perf_counter()-t)")
+    with tempfile.TemporaryDirectory() as home:
+        env = {k: v for k, v in os.environ.items()
+               if k not in ("NUMBA_CACHE_DIR", "ARMGUARD_NUMBA_ROOT", "NUMBA_CPU_NAME", "PYTHONPATH")}
+        env.update(HOME=home, XDG_CACHE_HOME=os.path.join(home, "cache"))
+        r = subprocess.run([sys.executable, "-c", code, str(fmu)], capture_output=True, text=True,
+                           env=env, cwd=home)
     return float(r.stdout.strip().splitlines()[-1])
 
 
@@ -119,6 +135,8 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as d:
         res["startup_cold_s"] = round(startup(d), 3)      # empty cache: compile
         res["startup_cached_s"] = round(startup(d), 3)    # cache written by the run before
+    from fmu_src import fmu_dir
+    res["fmu_cold_start_s"] = round(fmu_startup(fmu_dir() / "ArmGuard.fmu"), 3)
     res["python_api_1ms"] = api = python_api(a.repeat)
     g = api["interval"]
     res["ratio_p99_over_interval_decision"] = {

@@ -91,6 +91,7 @@ class Plant:
         self.q = np.array(q0, float)
         self.dq = np.array(dq0, float)
         self.tau_max = np.array(limits.tau_max)
+        self._tm = (float(limits.tau_max[0]), float(limits.tau_max[1]))
 
     def violation(self, lo1, hi1, lo2, hi2) -> float:
         """Largest distance beyond a joint limit of position ranges [rad] (≥ 0)."""
@@ -99,9 +100,13 @@ class Plant:
 
     def step(self, tau, dt: float) -> float:
         """Hold ``tau`` (clipped) for ``dt``; returns the step's largest limit violation [rad]."""
-        t = np.clip(np.asarray(tau, float), -self.tau_max, self.tau_max)
+        # scalar clipping: np.clip on a pair cost more than the integration (~4 µs per step)
+        tm1, tm2 = self._tm
+        t1 = min(max(float(tau[0]), -tm1), tm1)
+        t2 = min(max(float(tau[1]), -tm2), tm2)
+        q, dq = self.q, self.dq
         q1, q2, v1, v2, lo1, hi1, lo2, hi2 = zoh_step(
-            self.m, self.q[0], self.q[1], self.dq[0], self.dq[1], t[0], t[1], dt,
+            self.m, float(q[0]), float(q[1]), float(dq[0]), float(dq[1]), t1, t2, dt,
             plant_substeps(dt, self.max_substep))
         self.q = np.array([q1, q2])
         self.dq = np.array([v1, v2])
