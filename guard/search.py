@@ -509,7 +509,7 @@ def goal_torque(P, s, wt1, wt2):
 
 
 @njit(cache=True)
-def toward_goal(P, s, wt1, wt2, goal, xj, bj, timing, pu1, pu2):
+def toward_goal(P, s, wt1, wt2, goal, xj, bj, timing):
     """Line search between the backup torque (certified through the previous step's plan)
     and the goal torque: the most of the goal the plan allows, then each joint pushed on
     alone when one is blocked. ``goal`` is :func:`goal_torque`'s result, already tried and
@@ -537,7 +537,7 @@ def toward_goal(P, s, wt1, wt2, goal, xj, bj, timing, pu1, pu2):
     if slo < 1.0:
         # A joint blocked at its limit stops the line search for both: move each
         # joint's acceleration toward its goal alone, the other's kept.
-        t1, t2, boxes = _coordinate_push(P, s, t1, t2, ga1, ga2, xj, bj, timing, boxes, pu1, pu2)
+        t1, t2, boxes = _coordinate_push(P, s, t1, t2, ga1, ga2, xj, bj, timing, boxes)
     c1, c2 = _velocity_of(P, s, t1, t2)
     return True, t1, t2, c1, c2, (c1 - wt1) ** 2 + (c2 - wt2) ** 2, boxes
 
@@ -606,7 +606,7 @@ def guard_kernel(P, q1, q2, dq1, dq2, tn1, tn2, qn1, qn2, pu1, pu2, timing, chai
             if ok:
                 return t1, t2, MODE_RESCHEDULED, boxes, ray[0], ray[1]
     else:
-        ok, t1, t2, c1, c2, obj, nb = toward_goal(P, s, wt1, wt2, goal, xj, bj, timing, pu1, pu2)
+        ok, t1, t2, c1, c2, obj, nb = toward_goal(P, s, wt1, wt2, goal, xj, bj, timing)
         boxes += nb
         if ok and obj < bobj:
             have = True
@@ -626,35 +626,24 @@ def guard_kernel(P, q1, q2, dq1, dq2, tn1, tn2, qn1, qn2, pu1, pu2, timing, chai
 
 
 @njit(cache=True)
-def _coordinate_push(P, s, t1, t2, ga1, ga2, xj, bj, timing, boxes, pu1, pu2):
+def _coordinate_push(P, s, t1, t2, ga1, ga2, xj, bj, timing, boxes):
     """From a certified torque ``t``, bisect each joint's acceleration toward the goal's
     (``ga``), the other joint's acceleration held; only realizable, certified points are
-    taken. The first split is at the acceleration the previous step's torque ``pu`` gives
-    here, when it lies between: a joint riding the edge of the certified set finds that edge
-    where it was a step ago, and the bisection then spends its steps near it (at the coarse
-    midpoints the torque alternated between two bracketing values: paper-high, 12 sign flips
-    in 12 ms)."""
+    taken."""
     tm1 = P[P_TMAX1]
     tm2 = P[P_TMAX2]
     a1, a2 = solve2(s.m11, s.m12, s.m22, t1 - s.h1, t2 - s.h2)
-    p1, p2 = solve2(s.m11, s.m12, s.m22, pu1 - s.h1, pu2 - s.h2)
     # the output is always a torque that was itself accepted (never re-derived from a1, a2)
     b1t, b2t = t1, t2
     for i in range(2):
         cur = a1 if i == 0 else a2
         goal = ga1 if i == 0 else ga2
-        prev = p1 if i == 0 else p2
         if cur == goal:
             continue
         lo = cur
         hi = goal
         for it in range(int(P[P_LSITER]) - 2):
-            if it == 0:
-                c = goal
-            elif it == 1 and (prev - lo) * (hi - prev) > 0.0:
-                c = prev
-            else:
-                c = 0.5 * (lo + hi)
+            c = goal if it == 0 else 0.5 * (lo + hi)
             b1 = c if i == 0 else a1
             b2 = c if i == 1 else a2
             u1 = s.m11 * b1 + s.m12 * b2 + s.h1
