@@ -97,7 +97,10 @@ def python_api(repeat: int) -> dict:
     return out
 
 
-def through_fmu() -> dict:
+def through_fmu(repeat: int = 3) -> dict:
+    """``ArmGuard.fmu`` in the fmpy master against the bare kernel, ``repeat`` runs of each
+    per δt. The overhead is the least p50 of ``doStep`` less the least p50 of the kernel: the
+    two come from different runs, and on a shared machine a slow run only adds time."""
     from bench.runner import run
     from bench.scenarios import get_scenario
     from fmu_src.master import run_defaults, run_fmus
@@ -105,22 +108,27 @@ def through_fmu() -> dict:
     out = {}
     for dt in (0.001, 0.002, 0.005, 0.01, 0.02):
         sc = get_scenario("paper-high", dt)
-        timing = {}
-        tf = run_fmus(sc, timing=timing)
-        kern = run(sc, "interval").trace.decide_us
-        # a host that sets no parameter: the guard is built for the default 1 ms and meets
-        # the step it is driven at in its first doStep
-        td = run_defaults(sc.t_end, dt).step_us
-        out[f"{dt * 1e3:g} ms"] = {"doStep": pct(tf.step_us), "first_us": round(float(tf.step_us[0]), 1),
-                                   "kernel": pct(kern),
-                                   "p50_overhead_us": round(float(np.percentile(tf.step_us, 50)
-                                                                  - np.nanpercentile(kern, 50)), 1),
-                                   "defaults_doStep": pct(td),
-                                   "defaults_first_us": round(float(td[0]), 1)}
+        fm, kn, df = [], [], []
+        for _ in range(repeat):
+            fm.append(run_fmus(sc).step_us)
+            kn.append(run(sc, "interval").trace.decide_us)
+            # a host that sets no parameter: the guard is built for the default 1 ms and
+            # meets the step it is driven at in its first doStep
+            df.append(run_defaults(sc.t_end, dt).step_us)
+        least = (lambda runs: min(float(np.nanpercentile(u, 50)) for u in runs))
+        out[f"{dt * 1e3:g} ms"] = {"doStep": pct(np.concatenate(fm)),
+                                   "first_us": [round(float(u[0]), 1) for u in fm],
+                                   "kernel": pct(np.concatenate(kn)),
+                                   "p50_overhead_us": round(least(fm) - least(kn), 1),
+                                   "defaults_doStep": pct(np.concatenate(df)),
+                                   "defaults_first_us": [round(float(u[0]), 1) for u in df]}
     for name in ("paper-high", "paper-low"):
-        timing = {}
-        run_fmus(get_scenario(name, 1e-3), timing=timing)
-        out[f"{name} 5 s co-simulation wall [s]"] = round(timing["loop_s"], 3)
+        walls = []
+        for _ in range(repeat):
+            timing = {}
+            run_fmus(get_scenario(name, 1e-3), timing=timing)
+            walls.append(round(timing["loop_s"], 3))
+        out[f"{name} 5 s co-simulation wall [s]"] = walls
     return out
 
 
@@ -141,7 +149,7 @@ def main() -> int:
     g = api["interval"]
     res["ratio_p99_over_interval_decision"] = {
         m: round(v["decision"]["p99"] / g["decision"]["p99"], 2) for m, v in api.items()}
-    res["fmu_paper_high"] = through_fmu()
+    res["fmu_paper_high"] = through_fmu(a.repeat)
     print(json.dumps(res, indent=1))
     if a.json:
         Path(a.json).write_text(json.dumps(res, indent=1))
