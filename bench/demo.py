@@ -19,7 +19,15 @@ def fmu_section(fmu_dir: Path) -> dict:
     from .runner import run
     from .scenarios import get_scenario
 
+    from guard import PAPER_ARM, PAPER_HIGH, IntervalGuard
+
     out = {}
+    # The FMUs run in this process and use its guard: its kernels are compiled (the first
+    # run after a change of guard/) or loaded here, so that the instantiation below is the
+    # FMUs' own (in a fresh host process they load the kernels the FMUs ship, §9).
+    t = time.perf_counter()
+    IntervalGuard(PAPER_ARM, PAPER_HIGH, 1e-3).warmup()
+    out["kernels compiled or loaded in this process first [s]"] = round(time.perf_counter() - t, 3)
     for name in ("paper-high", "paper-low"):
         sc = get_scenario(name, 1e-3)
         timing = {}
