@@ -1,8 +1,10 @@
 """``armguard build``: the three FMUs (pythonfmu) and ``armguard.ssp`` into ``dist/fmu/``.
 
 Each FMU ships its adapter script, the shared adapter base (as ``fmu_common``), the
-``guard`` library itself under ``resources/`` and a ``documentation/index.html``; the host
-needs Python with numpy, numba and scipy (see the README).
+``guard`` library itself under ``resources/`` and a ``documentation/index.html``; the two
+that call compiled kernels also ship them, compiled for a generic x86-64 CPU
+(``resources/numba``, :func:`precompile`). The host needs Python with numpy, numba and
+scipy (see the README).
 """
 from __future__ import annotations
 
