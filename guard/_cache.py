@@ -13,7 +13,7 @@ out a kernel compiled against an older callee, :func:`guard._numba_cache_per_sou
 so that any copy of the same sources finds the same cache. ``<cpu>`` is the CPU numba
 compiles for: ``host`` (numba's default, this machine's own instruction set) or the name in
 ``NUMBA_CPU_NAME``. An FMU ships a cache compiled for ``generic`` (any x86-64: measured
-within the noise of the host's code on the paper runs, docs/design.md §10) and seeds it here.
+within the noise of the host's code on the paper runs, docs/design.md §9) and seeds it here.
 """
 from __future__ import annotations
 
