@@ -85,7 +85,9 @@ def build_fmu(name: str, dest: Path, wrapper: Path | None = None,
         stage = _stage(tmp, script)
         files = [stage / "fmu_common.py", stage / "guard"]
         if numba_cache is not None and name in SHIP_KERNELS:
-            shutil.copytree(numba_cache, stage / "numba")
+            keep = SHIP_KERNELS[name]
+            shutil.copytree(numba_cache, stage / "numba", ignore=lambda d, names: [
+                n for n in names if not n.startswith(keep)])
             files.append(stage / "numba")
         sys.path.insert(0, str(stage))
         try:
@@ -189,8 +191,9 @@ def build_all(dest: Path | None = None, warm: bool = True) -> list[Path]:
     return out
 
 
-#: The FMUs whose adapters call compiled kernels (the reference is plain Python).
-SHIP_KERNELS = ("ArmGuard", "TwoLinkArm")
+#: The FMUs whose adapters call compiled kernels (the reference is plain Python), and the
+#: cache files each ships (by module: the plant calls only ``guard.dynamics``).
+SHIP_KERNELS = {"ArmGuard": "", "TwoLinkArm": "dynamics."}
 
 #: Run in a fresh process on a copy of ``guard``: every kernel an FMU can call, each with
 #: the argument types the adapters pass (the guard's own warmup covers a step's kernels; a

@@ -441,10 +441,11 @@ def test_guard_is_built_for_parameter_dt_and_rebuilt_without_compiling_for_anoth
         g.free()
 
 
-def test_first_instantiation_on_a_fresh_machine_loads_the_shipped_kernels(fmu_dir, tmp_path):
+@pytest.mark.parametrize("name", ["ArmGuard", "TwoLinkArm"])
+def test_first_instantiation_on_a_fresh_machine_loads_the_shipped_kernels(fmu_dir, tmp_path, name):
     """``armguard build`` ships the kernels compiled for a generic CPU: a host process with
-    an empty cache home instantiates and steps ArmGuard.fmu (and the plant) without one
-    compilation (before: 1-2 min of it)."""
+    an empty cache home instantiates and steps each FMU that calls kernels, alone, without
+    one compilation (before: 1-2 min of it)."""
     import os
     import subprocess
     import sys
@@ -461,9 +462,8 @@ def test_first_instantiation_on_a_fresh_machine_loads_the_shipped_kernels(fmu_di
     env = {k: v for k, v in os.environ.items()
            if k not in ("NUMBA_CACHE_DIR", "ARMGUARD_NUMBA_ROOT", "NUMBA_CPU_NAME", "PYTHONPATH")}
     env.update(HOME=str(tmp_path), XDG_CACHE_HOME=str(tmp_path / "cache"))
-    out = subprocess.run([sys.executable, "-c", code, str(fmu_dir / "ArmGuard.fmu"),
-                          str(fmu_dir / "TwoLinkArm.fmu")], cwd=tmp_path, env=env,
-                         capture_output=True, text=True, timeout=600)
+    out = subprocess.run([sys.executable, "-c", code, str(fmu_dir / f"{name}.fmu")],
+                         cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stderr[-2000:]
     miss, hit = map(int, out.stdout.split()[-2:])
     assert miss == 0 and hit > 0
