@@ -49,12 +49,10 @@ def fmu_startup(fmu: Path) -> float:
     import tempfile
     code = ("import time,sys;t=time.perf_counter();from fmpy import simulate_fmu;"
             "simulate_fmu(sys.argv[1],stop_time=0.001,step_size=0.001);print(time.perf_counter()-t)")
+    from fmu_src import fresh_host_env
     with tempfile.TemporaryDirectory() as home:
-        env = {k: v for k, v in os.environ.items()
-               if k not in ("NUMBA_CACHE_DIR", "ARMGUARD_NUMBA_ROOT", "NUMBA_CPU_NAME", "PYTHONPATH")}
-        env.update(HOME=home, XDG_CACHE_HOME=os.path.join(home, "cache"))
         r = subprocess.run([sys.executable, "-c", code, str(fmu)], capture_output=True, text=True,
-                           env=env, cwd=home)
+                           env=fresh_host_env(home), cwd=home)
     return float(r.stdout.strip().splitlines()[-1])
 
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-__all__ = ["fmu_dir"]
+__all__ = ["fmu_dir", "fresh_host_env"]
 
 
 def fmu_dir(override=None) -> Path:
@@ -20,3 +20,13 @@ def fmu_dir(override=None) -> Path:
     if env:
         return Path(env).resolve()
     return Path(__file__).resolve().parent.parent / "dist" / "fmu"
+
+
+def fresh_host_env(home) -> dict:
+    """This process's environment as a host on a fresh machine would have it: ``home`` as
+    its (empty) home and cache home, and none of the numba/armguard cache settings or the
+    ``PYTHONPATH`` this process may carry (the FMUs' cold start, docs/design.md §9)."""
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("NUMBA_CACHE_DIR", "ARMGUARD_NUMBA_ROOT", "NUMBA_CPU_NAME", "PYTHONPATH")}
+    env.update(HOME=str(home), XDG_CACHE_HOME=os.path.join(str(home), "cache"))
+    return env

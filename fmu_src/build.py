@@ -30,9 +30,14 @@ def _stage(tmp: Path, script: str) -> Path:
     stage.mkdir()
     shutil.copy2(HERE / script, stage / script)
     shutil.copy2(HERE / "common.py", stage / "fmu_common.py")
-    shutil.copytree(ROOT / "guard", stage / "guard",
-                    ignore=shutil.ignore_patterns("__pycache__", "*.pyc", "*.nbi", "*.nbc"))
+    _copy_guard(stage)
     return stage
+
+
+def _copy_guard(folder: Path) -> None:
+    """A clean copy of ``guard/`` (sources only, no caches) into ``folder``."""
+    shutil.copytree(ROOT / "guard", folder / "guard",
+                    ignore=shutil.ignore_patterns("__pycache__", "*.pyc", "*.nbi", "*.nbc"))
 
 
 def _documentation(folder: Path, name: str, xml_vars, description: str) -> None:
@@ -223,8 +228,7 @@ def precompile(work: Path) -> Path:
     import time
 
     src = work / "src"
-    shutil.copytree(ROOT / "guard", src / "guard",
-                    ignore=shutil.ignore_patterns("__pycache__", "*.pyc", "*.nbi", "*.nbc"))
+    _copy_guard(src)
     env = {k: v for k, v in os.environ.items() if k not in ("NUMBA_CACHE_DIR", "PYTHONPATH")}
     env.update(NUMBA_CPU_NAME="generic", ARMGUARD_NUMBA_ROOT=str(work / "cache"))
     t0 = time.perf_counter()

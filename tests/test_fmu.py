@@ -446,9 +446,7 @@ def test_first_instantiation_on_a_fresh_machine_loads_the_shipped_kernels(fmu_di
     """``armguard build`` ships the kernels compiled for a generic CPU: a host process with
     an empty cache home instantiates and steps each FMU that calls kernels, alone, without
     one compilation (before: 1-2 min of it)."""
-    import os
-    import subprocess
-    import sys
+    from fmu_src import fresh_host_env
     code = ("import sys; from fmpy import simulate_fmu\n"
             "for f in sys.argv[1:]: simulate_fmu(f, stop_time=0.005, step_size=0.001)\n"
             "from numba.core.registry import CPUDispatcher\n"
@@ -459,11 +457,9 @@ def test_first_instantiation_on_a_fresh_machine_loads_the_shipped_kernels(fmu_di
             "            miss += sum(f.stats.cache_misses.values())\n"
             "            hit += sum(f.stats.cache_hits.values())\n"
             "print(miss, hit)")
-    env = {k: v for k, v in os.environ.items()
-           if k not in ("NUMBA_CACHE_DIR", "ARMGUARD_NUMBA_ROOT", "NUMBA_CPU_NAME", "PYTHONPATH")}
-    env.update(HOME=str(tmp_path), XDG_CACHE_HOME=str(tmp_path / "cache"))
     out = subprocess.run([sys.executable, "-c", code, str(fmu_dir / f"{name}.fmu")],
-                         cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600)
+                         cwd=tmp_path, env=fresh_host_env(tmp_path), capture_output=True,
+                         text=True, timeout=600)
     assert out.returncode == 0, out.stderr[-2000:]
     miss, hit = map(int, out.stdout.split()[-2:])
     assert miss == 0 and hit > 0
