@@ -82,6 +82,7 @@ PARAM_FIELDS = (
     ("TACC1", "shape w1 of β_r's braking box: joint 1's reach at rest over every posture [rad/s²]"),
     ("TACC2", "shape w2 of β_r's braking box [rad/s²]"),
     ("TLUP", "largest scale λ of the braking box any state allows [-]"),
+    ("TCB", "braking cap c of β_r, the build's choice (fraction of s per step) [-]"),
     ("TR11", "deviation of joint 1 per unit |a1| over the box [-]"),
     ("TR12", "deviation of joint 1 per unit |a2| [-]"),
     ("TR21", "deviation of joint 2 per unit |a1| [-]"),
@@ -116,7 +117,7 @@ P_SIZE = len(PARAM_FIELDS)
  P_ROBUST, P_DG1, P_DG2, P_GRAV, P_XM1, P_XM2, P_XL1, P_XLC1, P_XLC2,
  P_RM1, P_RM2, P_RL1, P_RLC1, P_RLC2, P_RI1, P_RI2, P_DEVPAD,
  P_NQ, P_NDQ, P_KBUF, P_BUF1, P_BUF2, P_VDRIFT1, P_VDRIFT2,
- P_TOK, P_TACC1, P_TACC2, P_TLUP, P_TR11, P_TR12, P_TR21, P_TR22, P_TC1, P_TC2, P_TG1, P_TG2,
+ P_TOK, P_TACC1, P_TACC2, P_TLUP, P_TCB, P_TR11, P_TR12, P_TR21, P_TR22, P_TC1, P_TC2, P_TG1, P_TG2,
  P_TMI11, P_TMI12, P_TMI22, P_TFM,
  P_TS1, P_TS2, P_TSL1, P_TSL2, P_TMQ1, P_TMQ2, P_TMV1, P_TMV2) = range(P_SIZE)
 

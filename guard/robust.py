@@ -129,11 +129,7 @@ def fill_robust(P: np.ndarray, arm: ArmParams, params: GuardParams) -> None:
         # between): above it no posture lets a plan end drifting, so the deviations need
         # not be evaluated there
         P[P_VDRIFT[i]] = 1.25 * drift_speed(P, dr)
-    radii = [P[f] for f in (P_RM1, P_RM2, P_RL1, P_RLC1, P_RLC2, P_RI1, P_RI2)]
-    # a plant's |M⁻¹| against the model's: the spread of every parameter, inertias included
-    spread = 3.0 * max(r / getattr(arm, n) for r, n in zip(radii, ("m1", "m2", "l1", "lc1", "lc2",
-                                                                   "I1", "I2")))
-    fill_tube(P, arm, radii, P[P_DEVPAD], 1.0 + P[P_DEVPAD] * spread, params.delay_steps)
+    fill_tube(P, arm, blo, bhi, params.delay_steps)
 
 
 @njit(cache=True, inline="always")

@@ -39,8 +39,9 @@ import numpy as np
 from numba import njit
 
 from .dynamics import bias, forward, mass_matrix, zoh_step
+from .enclosure import deviation_bounds
 from .interval import icos, isin
-from .layout import (P_A, P_B, P_BUF, P_D, P_TLUP, P_CBRAKE, P_DT, P_G1, P_G2, P_HSTEPS, P_KBUF, P_MGRID, P_NDQ,
+from .layout import (P_A, P_B, P_BUF, P_D, P_TLUP, P_TCB, P_DT, P_G1, P_G2, P_HSTEPS, P_KBUF, P_MGRID, P_NDQ,
                      P_NQ, P_NSUB, P_QMAX, P_QMAX1, P_QMAX2, P_QMIN, P_QMIN1, P_QMIN2, P_TACC, P_TACC1, P_TACC2, P_TC1, P_TC2,
                      P_TFM, P_TG1, P_TG2, P_TMI11, P_TMI12,
                      P_TMI22, P_TMQ, P_TMV, P_TOK, P_TR11, P_TR12, P_TR21, P_TR22, P_TS,
@@ -52,6 +53,14 @@ __all__ = ["depth", "braking_scale", "tube_accel", "tube_torque", "tube_map", "p
 #: Candidate values of the buffer's position feedback κ δt, strongest first; the build takes
 #: the one with the shallowest buffers whose terminal sets verify (:func:`fill_tube`).
 KAPPAS = (0.05, 0.03, 0.02, 0.012, 0.007, 0.004, 0.0025, 0.0015, 0.001, 0.0006)
+#: Candidate braking caps c of β_r, strongest first. One step late, β_r's input is off by
+#: the last step's motion, which grows with c: the terminal sets contract only while about
+#: ``c (1 + ρ)² < 1 − ρ`` (``ρ`` the share of the command a plant takes back), so a wide
+#: parameter box needs a gentle brake (the paper arm at ±10 %: c = 0.04). The build takes
+#: the strongest whose buffers are shallow (:data:`SHALLOW`), else the shallowest buffers.
+TUBE_CAPS = (0.25, 0.15, 0.1, 0.06, 0.04, 0.025)
+#: Buffers at most this share of a joint's range count as shallow.
+SHALLOW = 0.02
 
 
 @njit(cache=True, inline="always")
@@ -107,7 +116,7 @@ def tube_accel(P, q, v, i, lam):
     braking box scaled by ``lam`` (:func:`braking_scale` at the measured state)."""
     dt = P[P_DT]
     s = v + P[P_KBUF] / dt * depth(P, q, i)
-    return _sat(-P[P_CBRAKE] * s / dt, max(lam, 0.0) * P[P_TACC[i]])
+    return _sat(-P[P_TCB] * s / dt, max(lam, 0.0) * P[P_TACC[i]])
 
 
 @njit(cache=True)
@@ -229,7 +238,7 @@ def tube_map(P, i, ql, qh, sl, sh, ns, E, Alo, Ahi, mg):
     (``y`` has slope 1 there and 0 between), :func:`_in_buffers`.
     """
     dt = P[P_DT]
-    c = P[P_CBRAKE]
+    c = P[P_TCB]
     kb = P[P_KBUF] / dt
     aup = _smax(-c * (sh - ns) / dt, Alo, Ahi)    # the top corner's least braking
     alo = _smin(-c * (sl + ns) / dt, Alo, Ahi)
@@ -266,7 +275,7 @@ def plan_step(P, b, lag, mq1, mq2, mv1, mv2, mg):
     by the noise plus the last step's motion ``(mq, mv)``. Returns ``(ok, mq1, mq2, mv1, mv2)``,
     the motion over this step."""
     dt = P[P_DT]
-    c = P[P_CBRAKE]
+    c = P[P_TCB]
     kb = P[P_KBUF] / dt
     nq1 = P[P_NQ] + (mq1 if lag else 0.0)
     nq2 = P[P_NQ] + (mq2 if lag else 0.0)
@@ -441,94 +450,50 @@ def tube_accept(P, q1, q2, v1, v2, t1, t2, xj, timing, slack, grow):
 # ----------------------------------------------------------------------------- build time
 
 
-def _grid_sup(values: np.ndarray) -> float:
-    """Supremum of a smooth function sampled on a fine grid: the largest sample plus twice
-    the largest change between neighbours (a sampled sup, padded; not an interval proof)."""
-    v = np.asarray(values, dtype=float)
-    return float(v.max() + 2.0 * np.abs(np.diff(v, axis=0)).max()) if v.size > 1 else float(v.max())
-
-
-def _minv(P, c2):
-    a, b, d = P[P_A], P[P_B], P[P_D]
-    m11 = a + 2 * b * c2
-    m12 = d + b * c2
-    det = m11 * d - m12 * m12
-    return d / det, -m12 / det, m11 / det
-
-
 #: Fields of ``P`` that :func:`_coefficients` reads (the model and the position limits).
 _COEFF_FIELDS = (P_A, P_B, P_D, P_G1, P_G2, P_QMIN1, P_QMAX1, P_QMIN2, P_QMAX2)
 
 
-def _coefficients(P, arm, radii, devpad: float) -> dict:
+def _coefficients(P, arm, lo, hi) -> dict:
     """The uniform deviation coefficients of :func:`_dev` (sup over every posture).
 
     They do not depend on δt: kept per model, limits and box, so that a guard rebuilt for
-    another step (an FMU whose host steps by another size) does not rescan the postures."""
-    key = (tuple(float(P[f]) for f in _COEFF_FIELDS), arm, tuple(map(float, radii)), float(devpad))
+    another step (an FMU whose host steps by another size) does not search again."""
+    key = (tuple(float(P[f]) for f in _COEFF_FIELDS), arm, lo, hi)
     hit = _COEFF_CACHE.get(key)
     if hit is None:
         if len(_COEFF_CACHE) >= 64:
             _COEFF_CACHE.pop(next(iter(_COEFF_CACHE)))
-        hit = _COEFF_CACHE[key] = _scan_coefficients(P, arm, radii, devpad)
+        hit = _COEFF_CACHE[key] = _scan_coefficients(P, arm, lo, hi)
     return dict(hit)
 
 
 _COEFF_CACHE: dict = {}
 
 
-def _scan_coefficients(P, arm, radii, devpad: float) -> dict:
+def _scan_coefficients(P, arm, lo, hi) -> dict:
+    qmin = (P[P_QMIN1], P[P_QMIN2])
+    qmax = (P[P_QMAX1], P[P_QMAX2])
+    # the deviations and |M⁻¹| bounds: sound (interval branch and bound, guard.enclosure)
+    en = deviation_bounds(arm, lo, hi, qmin, qmax)
+    out = {"a1_0": en["R11"], "a2_0": en["R12"], "a1_1": en["R21"], "a2_1": en["R22"],
+           "cor_0": en["C1"], "cor_1": en["C2"], "g_0": en["G1"], "g_1": en["G2"],
+           "minv": (en["MI11"], en["MI12"], en["MI22"]),
+           # a plant's |M⁻¹| entries against the model's: the largest ratio of the bounds
+           "fm": max(1.0, en["PMI11"] / en["MI11"], en["PMI12"] / en["MI12"], en["PMI22"] / en["MI22"])}
+    # the shape of the braking box (its realizability is checked, in interval arithmetic,
+    # wherever it is used: braking_scale): the largest |M| entries and gravity torques over
+    # every posture, sampled
     q2 = np.linspace(P[P_QMIN2], P[P_QMAX2], 1441)
     q1 = np.linspace(P[P_QMIN1], P[P_QMAX1], 181)
-    c2, s2 = np.cos(q2), np.sin(q2)
-    i11, i12, i22 = _minv(P, c2)
-    g = arm.g
-    m1, m2, l1, lc1, lc2 = arm.m1, arm.m2, arm.l1, arm.lc1, arm.lc2
-    # ∂(a, b, d, g1/g, g2/g)/∂p_k for m1, m2, l1, lc1, lc2, I1, I2
-    parts = ((lc1 * lc1, 0.0, 0.0, lc1, 0.0),
-             (l1 * l1 + lc2 * lc2, l1 * lc2, lc2 * lc2, l1, lc2),
-             (2 * m2 * l1, m2 * lc2, 0.0, m2, 0.0),
-             (2 * m1 * lc1, 0.0, 0.0, m1, 0.0),
-             (2 * m2 * lc2, m2 * l1, 2 * m2 * lc2, 0.0, m2),
-             (1.0, 0.0, 0.0, 0.0, 0.0),
-             (1.0, 0.0, 1.0, 0.0, 0.0))
-    acc = {k: np.zeros((2, q2.size)) for k in ("a1", "a2", "cor")}
-    grav = np.zeros((2, q1.size, q2.size))
+    c2 = np.cos(q2)
     C1 = np.cos(q1)[:, None]
     C12 = np.cos(q1[:, None] + q2[None, :])
-    for r, (da, db, dd, dg1, dg2) in zip(radii, parts):
-        if r == 0.0:
-            continue
-        # torque per unit a1, a2, Coriolis products (|2 v1 v2 + v2²| ≤ 3V², v1² ≤ V²), gravity
-        cols = {"a1": (da + 2 * db * c2, db * c2 + dd), "a2": (db * c2 + dd, dd)}
-        for key, (w1, w2) in cols.items():
-            acc[key][0] += r * np.abs(i11 * w1 + i12 * w2)
-            acc[key][1] += r * np.abs(i12 * w1 + i22 * w2)
-        for w1, w2, scale in ((-db * s2, 0 * s2, 3.0), (0 * s2, db * s2, 1.0)):
-            acc["cor"][0] += r * scale * np.abs(i11 * w1 + i12 * w2)
-            acc["cor"][1] += r * scale * np.abs(i12 * w1 + i22 * w2)
-        gw1 = g * (dg1 * C1 + dg2 * C12)
-        gw2 = g * dg2 * C12
-        grav[0] += r * np.abs(i11[None, :] * gw1 + i12[None, :] * gw2)
-        grav[1] += r * np.abs(i12[None, :] * gw1 + i22[None, :] * gw2)
-    out = {}
-    for j in range(2):
-        out[f"a1_{j}"] = devpad * _grid_sup(acc["a1"][j])
-        out[f"a2_{j}"] = devpad * _grid_sup(acc["a2"][j])
-        out[f"cor_{j}"] = devpad * _grid_sup(acc["cor"][j])
-        gj = grav[j]
-        out[f"g_{j}"] = devpad * float(gj.max() + 2.0 * max(np.abs(np.diff(gj, axis=0)).max(initial=0.0),
-                                                             np.abs(np.diff(gj, axis=1)).max(initial=0.0)))
-    out["minv"] = tuple(_grid_sup(np.abs(x)) for x in (i11, i12, i22))
-    # the largest |M| entries and gravity torques over every posture, for the braking box
-    out["m11"] = _grid_sup(np.abs(P[P_A] + 2 * P[P_B] * c2))
-    out["m12"] = _grid_sup(np.abs(P[P_D] + P[P_B] * c2))
-    G1 = P[P_G1] * C1 + P[P_G2] * C12
-    G2 = P[P_G2] * C12
-    # sampled on the grid, plus the gravity gradient times a grid cell
+    out["m11"] = float(np.abs(P[P_A] + 2 * P[P_B] * c2).max())
+    out["m12"] = float(np.abs(P[P_D] + P[P_B] * c2).max())
     cell = q1[1] - q1[0] + q2[1] - q2[0]
-    out["G1"] = float(np.abs(G1).max() + (abs(P[P_G1]) + 2 * abs(P[P_G2])) * cell)
-    out["G2"] = float(np.abs(G2).max() + 2 * abs(P[P_G2]) * cell)
+    out["G1"] = float(np.abs(P[P_G1] * C1 + P[P_G2] * C12).max() + (abs(P[P_G1]) + 2 * abs(P[P_G2])) * cell)
+    out["G2"] = float(np.abs(P[P_G2] * C12).max() + 2 * abs(P[P_G2]) * cell)
     return out
 
 
@@ -553,10 +518,12 @@ def _verify(P, lag, S1, S2, mq1, mq2, mv1, mv2):
 def _terminal_set(P, lag):
     """The least ``S`` (and motion bounds) whose terminal set maps into itself, by iterating
     the map on the set. Returns ``(ok, S1, S2, mq1, mq2, mv1, mv2)``; ``ok`` False when it
-    does not settle or the proof fails. (A kernel: the build searches ~10⁴ of them.)"""
+    does not settle or the proof fails. (A kernel: the build searches ~10⁴ of them.) The
+    iteration may contract slowly (one step late under a ±10 % box, by ~0.995 per step at
+    the gentle brake that box needs): it runs up to 20 000 steps, ~1 ms."""
     S1 = S2 = 1e-9
     mq1 = mq2 = mv1 = mv2 = 0.0
-    for _ in range(400):
+    for _ in range(20000):
         _, n1, n2, a1, a2, b1, b2 = _verify(P, lag, S1, S2, mq1, mq2, mv1, mv2)
         if not (math.isfinite(n1) and math.isfinite(n2)) or n1 > P[P_VMAX1] or n2 > P[P_VMAX2]:
             return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
@@ -573,10 +540,29 @@ def _terminal_set(P, lag):
     return ok, S1, S2, mq1, mq2, mv1, mv2
 
 
+def _brake_and_buffers(P, lag):
+    """``(score, c, κ δt, Y, gs, lg)``: over the caps of :data:`TUBE_CAPS`, the strongest
+    brake whose best buffers (:func:`_buffers`) are shallow, else the one with the shallowest
+    buffers; None when no cap has terminal sets that verify."""
+    best = None
+    for c in TUBE_CAPS:
+        P[P_TCB] = c
+        got = _buffers(P, lag)
+        if got is None:
+            continue
+        if best is None or got[0] < best[0]:
+            best = (got[0], c) + got[1:]
+        if got[0] <= SHALLOW:
+            break
+    P[P_TCB] = TUBE_CAPS[0] if best is None else best[1]
+    return best
+
+
 def _buffers(P, lag):
     """``(score, κ δt, Y, gs, lag)``: the buffer depths ``Y`` (and feedback) of the shallowest
     buffers whose terminal sets verify in both worlds (only at once unless ``lag``), with
-    those sets; None (and the worst-case rollout's own buffers kept) when none does."""
+    those sets, for β_r's present cap ``P_TCB``; None (and the worst-case rollout's own
+    buffers kept) when none does."""
     dt = P[P_DT]
     kept = P[P_KBUF], P[P_BUF[0]], P[P_BUF[1]]
     mg = P[P_MGRID]
@@ -585,7 +571,7 @@ def _buffers(P, lag):
     for kd in KAPPAS:
         P[P_KBUF] = kd
         # depths from a micro-radian-scale start up to 40 % of the range, doubling
-        base = (P[P_CBRAKE] * (P[P_NDQ] + kd / dt * P[P_NQ]) * dt + 1e-7) / kd * np.ones(2)
+        base = (P[P_TCB] * (P[P_NDQ] + kd / dt * P[P_NQ]) * dt + 1e-7) / kd * np.ones(2)
         for k in range(40):
             Y = base * 2.0 ** k
             if np.any(2.5 * Y > span):
@@ -606,40 +592,41 @@ def _buffers(P, lag):
     return best
 
 
-def fill_tube(P: np.ndarray, arm, radii, devpad: float, fm: float, delay_steps: int = -1) -> None:
+def fill_tube(P: np.ndarray, arm, lo, hi, delay_steps: int = -1) -> None:
     """Write the robust certificate's fields of ``P`` (``P_T*``, ``P_KBUF``, ``P_BUF*``).
 
-    ``radii``: the box's radius in m1, m2, l1, lc1, lc2, I1, I2; ``devpad`` the factor on the
-    first-order deviation; ``fm`` the factor from the model's ``|M⁻¹|`` to a plant's;
-    ``delay_steps`` the guard's (:class:`guard.params.GuardParams`): the one-step-late world
-    is verified only when the ordering is unknown (−1), and a declared delay (≥ 1), whose
-    prediction the tube does not enclose, gets no tube.
+    ``arm`` the model, ``lo`` and ``hi`` the corners of the parameter box
+    (:func:`guard.robust.param_box`); ``delay_steps`` the guard's
+    (:class:`guard.params.GuardParams`): the one-step-late world is verified only when the
+    ordering is unknown (−1), and a declared delay (≥ 1), whose prediction the tube does not
+    enclose, gets no tube.
     Leaves ``P_TOK = 0`` (no robust action certified) when the torque limits cannot brake at
     every posture, or no buffer depth gives terminal sets that verify.
     """
     P[P_TOK] = 0.0
     if delay_steps > 0:
         return
-    co = _coefficients(P, arm, radii, devpad)
+    co = _coefficients(P, arm, lo, hi)
     P[P_TR11], P[P_TR12] = co["a1_0"], co["a2_0"]
     P[P_TR21], P[P_TR22] = co["a1_1"], co["a2_1"]
     P[P_TC1], P[P_TC2] = co["cor_0"], co["cor_1"]
     P[P_TG1], P[P_TG2] = co["g_0"], co["g_1"]
     P[P_TMI11], P[P_TMI12], P[P_TMI22] = co["minv"]
-    P[P_TFM] = fm
+    P[P_TFM] = co["fm"]
     # the shape of β_r's braking box: each joint's reach at rest over every posture
     slack1 = P[P_TMAX1] - co["G1"]
     slack2 = P[P_TMAX2] - co["G2"]
     if slack1 <= 0 or slack2 <= 0:
         return
     P[P_TACC1], P[P_TACC2] = slack1 / co["m11"], slack2 / abs(P[P_D])
-    # the largest scale any state allows (the rest posture of least inertia)
+    # the largest scale any state allows (the rest posture of least inertia): the upper
+    # bound over cells that cover the range (braking_scale's bound over a box of postures)
     q2 = np.linspace(P[P_QMIN2], P[P_QMAX2], 361)
-    P[P_TLUP] = max(braking_scale(P, 0.0, 0.0, x, x, 0.0, 0.0)[1] for x in q2) * 1.01
-    best = _buffers(P, delay_steps < 0)
+    P[P_TLUP] = max(braking_scale(P, 0.0, 0.0, a, b, 0.0, 0.0)[1] for a, b in zip(q2[:-1], q2[1:]))
+    best = _brake_and_buffers(P, delay_steps < 0)
     if best is None:
         return
-    _, kd, Y, gs, lg = best
+    _, P[P_TCB], kd, Y, gs, lg = best
     P[P_KBUF] = kd
     P[P_BUF[0]], P[P_BUF[1]] = P[P_MGRID] + Y
     P[P_TS[0]], P[P_TS[1]] = gs[1:3]

@@ -30,6 +30,8 @@ CASES = [  # (limits, dt, declared): each verifies its terminal sets
     (PAPER_LOW, 0.002, dict(noise_q=1e-4, noise_dq=1e-3)),
     (PAPER_HIGH, 0.001, dict(param_uncertainty=0.02)),
     (PAPER_HIGH, 0.002, dict(param_uncertainty=0.02, noise_q=5e-5, noise_dq=5e-4)),
+    # the widest box the paper arm has a tube for: β_r's gentle brake, slow terminal sets
+    (PAPER_HIGH, 0.001, dict(param_uncertainty=0.1)),
 ]
 
 
@@ -194,11 +196,12 @@ def test_terminal_sets_map_into_themselves_on_samples(case):
 
 
 def test_too_large_a_box_certifies_nothing_and_says_so():
-    # ±10 % on the paper arm: the deviation bound takes back nearly all of the braking
-    P = param_vector(PAPER_ARM, PAPER_HIGH, 0.001, GuardParams(param_uncertainty=0.1))
+    # ±10 % and noise on the paper arm: one step late, no brake's terminal sets contract
+    declared = GuardParams(param_uncertainty=0.1, noise_q=1e-4, noise_dq=1e-3)
+    P = param_vector(PAPER_ARM, PAPER_HIGH, 0.001, declared)
     assert P[L.P_TOK] == 0.0
     assert not T.tube_plan(P, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, False, 0, 0, 0, 0, 0.0)[0]
-    g = IntervalGuard(PAPER_ARM, PAPER_HIGH, 0.001, GuardParams(param_uncertainty=0.1))
+    g = IntervalGuard(PAPER_ARM, PAPER_HIGH, 0.001, declared)
     assert g.certificate == "worst-case rollout"
     g = IntervalGuard(PAPER_ARM, PAPER_HIGH, 0.001, GuardParams(noise_q=1e-4, noise_dq=1e-3))
     assert g.certificate == "tube"
