@@ -531,9 +531,9 @@ def _section_robust(page: _Page, robust: dict | None, safety: list = ()) -> None
                   "`attack_robust_scenarios.toml`.")
     if totals:
         page.para("By the certificate the guard ran on (`IntervalGuard.certificate`; sweeps that "
-                  "record it): the `tube` encloses every path of every plant of the declared box "
-                  "and is proven up to its sampled bounds; the `worst-case rollout` is not "
-                  "proven. " + "; ".join(
+                  "record it): the `tube` encloses every path of every plant of the declared box, "
+                  "on bounds proven by an interval search (its own map runs in floating point); "
+                  "the `worst-case rollout` is not proven. " + "; ".join(
                       f"{kind}: {n} runs, {v} with a violation, {f} mode-2 steps"
                       for kind, (n, v, f) in sorted(totals.items())) + ".")
     page.para(f"Written by `benchmarks/robust.py` at commit {robust['commit']}: the plant a "

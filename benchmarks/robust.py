@@ -7,8 +7,9 @@ Safety: paper-high and paper-low at 1, 2, 5, 10 and 20 ms, the plant a corner of
 box (link 1 heavier, link 2 lighter: the inertia matrix changes shape, not only scale) when
 parameters are declared, noise |n_q| ≤ 1e-4 rad, |n_dq| ≤ 1e-3 rad/s when noise is; uniform
 noise under Gauss–Seidel, worst-case noise under Jacobi; the guard of unknown ordering.
-Cost: the same at 1 ms under Gauss–Seidel, against the exact-model guard on the exact plant:
-excess RMS and per-step time percentiles, measured in one run.
+Cost: the same at 1 ms under Gauss–Seidel, against the exact-model guard on the exact plant,
+and with a ±5 % box (``params5``, the plant that box's corner): excess RMS and per-step time
+percentiles, measured in one run.
 """
 from __future__ import annotations
 
@@ -23,7 +24,9 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 DECLARED = {"exact": (0.0, 0.0, 0.0), "params": (0.1, 0.0, 0.0), "noise": (0.0, 1e-4, 1e-3),
-            "both": (0.1, 1e-4, 1e-3)}
+            "both": (0.1, 1e-4, 1e-3),
+            # a box the tube can still track with (the cost table only)
+            "params5": (0.05, 0.0, 0.0)}
 
 
 def _corner(arm, u):

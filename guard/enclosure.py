@@ -166,6 +166,160 @@ def _imatmul(A, B, out):
 
 
 @njit(cache=True)
+def _forms(X, C):
+    """The affine forms of a box: the deviations' bounds ``(dl, dh)``, the plant's lumped
+    quantities ``F`` (:func:`_lumped`), the model minus the plant ``G`` (``e``, ``d``, ``b``)
+    and ``Z``, the float inverse of the plant at the box's centre."""
+    e0l, e0h, b0, d0 = C[0], C[1], C[2], C[3]
+    dl = np.empty(_NP)
+    dh = np.empty(_NP)
+    cen = np.empty(_NP)
+    for k in range(_NP):
+        cen[k] = 0.5 * (X[2 * k] + X[2 * k + 1])
+        # the deviations' bounds, rounded outward
+        dl[k] = dn(X[2 * k] - cen[k])
+        dh[k] = up(X[2 * k + 1] - cen[k])
+    F = np.empty((5, _NP + 1, 2))
+    _lumped(X, cen, F)
+    G = np.empty((3, _NP + 1, 2))
+    for q in range(3):
+        for r in range(_NP + 1):
+            G[q, r, 0], G[q, r, 1] = -F[q, r, 1], -F[q, r, 0]
+    G[0, 0, 0], G[0, 0, 1] = add(e0l, e0h, G[0, 0, 0], G[0, 0, 1])
+    G[1, 0, 0], G[1, 0, 1] = add(d0, d0, G[1, 0, 0], G[1, 0, 1])
+    G[2, 0, 0], G[2, 0, 1] = add(b0, b0, G[2, 0, 0], G[2, 0, 1])
+    # Z: any Z is sound; the inverse at the centre makes the forms tight
+    cc = math.cos(0.5 * (X[2 * _Q2] + X[2 * _Q2 + 1]))
+    ec = 0.5 * (F[0, 0, 0] + F[0, 0, 1])
+    dc = 0.5 * (F[1, 0, 0] + F[1, 0, 1])
+    bc = 0.5 * (F[2, 0, 0] + F[2, 0, 1])
+    p11 = ec + dc + 2.0 * bc * cc
+    p12 = dc + bc * cc
+    pdet = p11 * dc - p12 * p12
+    Z = np.empty((2, 2))
+    Z[0, 0], Z[0, 1], Z[1, 0], Z[1, 1] = dc / pdet, -p12 / pdet, -p12 / pdet, p11 / pdet
+    return dl, dh, F, G, Z
+
+
+@njit(cache=True)
+def _correction(W, Em, Y, out):
+    """``out = Y − W E Y`` (interval 2×2 matrices): ``(I + E)⁻¹ Y`` with only the small
+    correction carrying ``W``'s width."""
+    EY = np.empty((2, 2, 2))
+    _imatmul(Em, Y, EY)
+    WEY = np.empty((2, 2, 2))
+    _imatmul(W, EY, WEY)
+    for i in range(2):
+        for j in range(2):
+            out[i, j, 0], out[i, j, 1] = sub(Y[i, j, 0], Y[i, j, 1], WEY[i, j, 0], WEY[i, j, 1])
+
+
+@njit(cache=True)
+def _coriolis(out, Mi_dev, sl, sh):
+    """The Coriolis bound function ``|sin q2| (3 |(M_p⁻¹ Δb)_j1| + |(M_p⁻¹ Δb)_j2|)``
+    (``M_p⁻¹ (−(2 v1 v2 + v2²), v1²) Δb sin q2`` with ``|…| ≤ (3 V², V²)``), enclosed with
+    its lower end too: the search prunes with it. ``Mi_dev``: ``M_p⁻¹ Δb`` per entry."""
+    smax = max(abs(sl), abs(sh))
+    smin = 0.0 if sl <= 0.0 <= sh else min(abs(sl), abs(sh))
+    for j in range(2):
+        hi = 0.0
+        lo = 0.0
+        for k in range(2):
+            w = 3.0 if k == 0 else 1.0
+            a, b = Mi_dev[j, k, 0], Mi_dev[j, k, 1]
+            hi = up(hi + w * max(abs(a), abs(b)))
+            lo = dn(lo + w * (0.0 if a <= 0.0 <= b else min(abs(a), abs(b))))
+        out[4 + j, 0], out[4 + j, 1] = max(dn(lo * smin), 0.0), up(hi * smax)
+
+
+@njit(cache=True)
+def _gravity(X, C, F, Z, W, Em, dl, dh, out):
+    """``M_p⁻¹ g (ΔG1 cos q1 + ΔG2 cos(q1 + q2), ΔG2 cos(q1 + q2))`` as ``W Z Δg``, with
+    ``Z Δg``'s rows as ``g (z1 cos q1 ΔG1 + (z1 + z2) cos(q1 + q2) ΔG2)``, ``ΔG`` the model's
+    gravity coefficients minus the plant's (affine forms)."""
+    g = C[4]
+    c1l, c1h = icos(X[2 * _Q1], X[2 * _Q1 + 1])
+    ul, uh = add(X[2 * _Q1], X[2 * _Q1 + 1], X[2 * _Q2], X[2 * _Q2 + 1])
+    c12l, c12h = icos(ul, uh)
+    H1 = np.empty((_NP + 1, 2))
+    H2 = np.empty((_NP + 1, 2))
+    for r in range(_NP + 1):
+        H1[r, 0], H1[r, 1] = -F[3, r, 1], -F[3, r, 0]
+        H2[r, 0], H2[r, 1] = -F[4, r, 1], -F[4, r, 0]
+    H1[0, 0], H1[0, 1] = add(C[5], C[6], H1[0, 0], H1[0, 1])
+    H2[0, 0], H2[0, 1] = add(C[7], C[8], H2[0, 0], H2[0, 1])
+    zg = np.empty((2, 1, 2))
+    A = np.empty((_NP + 1, 2))
+    for i in range(2):
+        z1, z2 = Z[i, 0], Z[i, 1]
+        s12l, s12h = add(z1, z1, z2, z2)
+        A[:] = 0.0
+        pl, ph = scale(z1, c1l, c1h)
+        _aff_axpy(A, pl, ph, H1)
+        pl, ph = mul(s12l, s12h, c12l, c12h)
+        _aff_axpy(A, pl, ph, H2)
+        pl, ph = _aff_eval(A, dl, dh)
+        zg[i, 0, 0], zg[i, 0, 1] = scale(g, pl, ph)
+    # a 2×1 column: pad to 2×2 for the shared product
+    Y = np.zeros((2, 2, 2))
+    Y[:, 0, :] = zg[:, 0, :]
+    res = np.empty((2, 2, 2))
+    _correction(W, Em, Y, res)
+    out[6, 0], out[6, 1] = res[0, 0, 0], res[0, 0, 1]
+    out[7, 0], out[7, 1] = res[1, 0, 0], res[1, 0, 1]
+
+
+@njit(cache=True)
+def _inverse_parts(ZM):
+    """``(ok, W, E)`` from ``Z M_p = I + E``: ``W = (I + E)⁻¹ = adj / det`` (``ok`` False
+    when the determinant's enclosure reaches zero) and ``E``, rounded outward."""
+    W = np.empty((2, 2, 2))
+    Em = np.empty((2, 2, 2))
+    al, ah = mul(ZM[0, 0, 0], ZM[0, 0, 1], ZM[1, 1, 0], ZM[1, 1, 1])
+    bl, bh = mul(ZM[0, 1, 0], ZM[0, 1, 1], ZM[1, 0, 0], ZM[1, 0, 1])
+    wdl, wdh = sub(al, ah, bl, bh)
+    if not wdl > 0.0:
+        return False, W, Em
+    W[0, 0, 0], W[0, 0, 1] = div(ZM[1, 1, 0], ZM[1, 1, 1], wdl, wdh)
+    W[1, 1, 0], W[1, 1, 1] = div(ZM[0, 0, 0], ZM[0, 0, 1], wdl, wdh)
+    W[0, 1, 0], W[0, 1, 1] = div(-ZM[0, 1, 1], -ZM[0, 1, 0], wdl, wdh)
+    W[1, 0, 0], W[1, 0, 1] = div(-ZM[1, 0, 1], -ZM[1, 0, 0], wdl, wdh)
+    for i in range(2):
+        for j in range(2):
+            one = 1.0 if i == j else 0.0
+            Em[i, j, 0] = dn(ZM[i, j, 0] - one)
+            Em[i, j, 1] = up(ZM[i, j, 1] - one)
+    return True, W, Em
+
+
+@njit(cache=True)
+def _plant_inverse(X, G, Z, W, Em, dl, dh, out):
+    """The plant's ``M_p⁻¹`` entries (``out[8:11]``) and the Coriolis bounds (``out[4:6]``)."""
+    # M_p⁻¹ = (I + E)⁻¹ Z (its enclosure as Z − W E Z needed ~10× fewer boxes than W Z)
+    Zi = np.empty((2, 2, 2))
+    for i in range(2):
+        for j in range(2):
+            Zi[i, j, 0] = Zi[i, j, 1] = Z[i, j]
+    Mi = np.empty((2, 2, 2))
+    _correction(W, Em, Zi, Mi)
+    out[8, 0], out[8, 1] = Mi[0, 0, 0], Mi[0, 0, 1]
+    # M_p⁻¹ is symmetric: its (1, 2) entry lies in both enclosures
+    out[9, 0] = max(Mi[0, 1, 0], Mi[1, 0, 0])
+    out[9, 1] = min(Mi[0, 1, 1], Mi[1, 0, 1])
+    out[10, 0], out[10, 1] = Mi[1, 1, 0], Mi[1, 1, 1]
+    # M_p⁻¹ Δb = (I + E)⁻¹ (Z Δb): a point times an affine form, then the correction
+    dbl, dbh = _aff_eval(G[2], dl, dh)
+    ZB = np.empty((2, 2, 2))
+    for i in range(2):
+        for j in range(2):
+            ZB[i, j, 0], ZB[i, j, 1] = scale(Z[i, j], dbl, dbh)
+    MB = np.empty((2, 2, 2))
+    _correction(W, Em, ZB, MB)
+    sl, sh = isin(X[2 * _Q2], X[2 * _Q2 + 1])
+    _coriolis(out, MB, sl, sh)
+
+
+@njit(cache=True)
 def _evaluate(X, C, out, want):
     """Enclosures of the quantities of :data:`KINDS` over the box ``X`` (``X[2k], X[2k+1]``
     the bounds of dimension ``k``), written to ``out[k, 0:2]``: all of them when
@@ -189,161 +343,33 @@ def _evaluate(X, C, out, want):
     """
     e0l, e0h, b0, d0 = C[0], C[1], C[2], C[3]
     every = want < 0
-    if not every and want >= _NK - 3:
+    if every or want >= _NK - 3:
         _model_inverse(e0l, e0h, b0, d0, X, out)
-        return
+        if not every:
+            return
     cl, ch = icos(X[2 * _Q2], X[2 * _Q2 + 1])
-    sl, sh = isin(X[2 * _Q2], X[2 * _Q2 + 1])
-    dl = np.empty(_NP)
-    dh = np.empty(_NP)
-    cen = np.empty(_NP)
-    for k in range(_NP):
-        cen[k] = 0.5 * (X[2 * k] + X[2 * k + 1])
-        # the deviations' bounds, rounded outward
-        dl[k] = dn(X[2 * k] - cen[k])
-        dh[k] = up(X[2 * k + 1] - cen[k])
-    F = np.empty((5, _NP + 1, 2))
-    _lumped(X, cen, F)
-    Fe, Fd, Fb = F[0], F[1], F[2]
-    # the model minus the plant, as affine forms
-    Ge = np.empty((_NP + 1, 2))
-    Gd = np.empty((_NP + 1, 2))
-    Gb = np.empty((_NP + 1, 2))
-    for r in range(_NP + 1):
-        Ge[r, 0], Ge[r, 1] = -Fe[r, 1], -Fe[r, 0]
-        Gd[r, 0], Gd[r, 1] = -Fd[r, 1], -Fd[r, 0]
-        Gb[r, 0], Gb[r, 1] = -Fb[r, 1], -Fb[r, 0]
-    Ge[0, 0], Ge[0, 1] = add(e0l, e0h, Ge[0, 0], Ge[0, 1])
-    Gd[0, 0], Gd[0, 1] = add(d0, d0, Gd[0, 0], Gd[0, 1])
-    Gb[0, 0], Gb[0, 1] = add(b0, b0, Gb[0, 0], Gb[0, 1])
-    # Z: the float inverse of the plant at the centre (any Z is sound; a good one is tight)
-    cc = math.cos(0.5 * (X[2 * _Q2] + X[2 * _Q2 + 1]))
-    ec = 0.5 * (Fe[0, 0] + Fe[0, 1])
-    dc = 0.5 * (Fd[0, 0] + Fd[0, 1])
-    bc = 0.5 * (Fb[0, 0] + Fb[0, 1])
-    p11 = ec + dc + 2.0 * bc * cc
-    p12 = dc + bc * cc
-    p22 = dc
-    pdet = p11 * p22 - p12 * p12
-    Z = np.empty((2, 2))
-    Z[0, 0], Z[0, 1], Z[1, 0], Z[1, 1] = p22 / pdet, -p12 / pdet, -p12 / pdet, p11 / pdet
+    dl, dh, F, G, Z = _forms(X, C)
     ZM = np.empty((2, 2, 2))
-    _z_times(Z, cl, ch, Fe, Fd, Fb, dl, dh, ZM)          # Z M_p = I + E
-    ZD = np.empty((2, 2, 2))
-    _z_times(Z, cl, ch, Ge, Gd, Gb, dl, dh, ZD)          # Z (M − M_p)
-    # W = (I + E)⁻¹ = adj(Z M_p) / det(Z M_p)
-    al, ah = mul(ZM[0, 0, 0], ZM[0, 0, 1], ZM[1, 1, 0], ZM[1, 1, 1])
-    bl, bh = mul(ZM[0, 1, 0], ZM[0, 1, 1], ZM[1, 0, 0], ZM[1, 0, 1])
-    wdl, wdh = sub(al, ah, bl, bh)
-    if not wdl > 0.0:
+    _z_times(Z, cl, ch, F[0], F[1], F[2], dl, dh, ZM)          # Z M_p = I + E
+    ok, W, Em = _inverse_parts(ZM)
+    if not ok:
         for k in range(_NK - 3):
             out[k, 0] = -np.inf
             out[k, 1] = np.inf
-    else:
-        W = np.empty((2, 2, 2))
-        W[0, 0, 0], W[0, 0, 1] = div(ZM[1, 1, 0], ZM[1, 1, 1], wdl, wdh)
-        W[1, 1, 0], W[1, 1, 1] = div(ZM[0, 0, 0], ZM[0, 0, 1], wdl, wdh)
-        W[0, 1, 0], W[0, 1, 1] = div(-ZM[0, 1, 1], -ZM[0, 1, 0], wdl, wdh)
-        W[1, 0, 0], W[1, 0, 1] = div(-ZM[1, 0, 1], -ZM[1, 0, 0], wdl, wdh)
-        # E = Z M_p − I (the rounding of the subtraction outward)
-        Em = np.empty((2, 2, 2))
+        return
+    if every or want < 4:
+        # R = (I + E)⁻¹ Z (M − M_p)
+        ZD = np.empty((2, 2, 2))
+        _z_times(Z, cl, ch, G[0], G[1], G[2], dl, dh, ZD)
+        Rm = np.empty((2, 2, 2))
+        _correction(W, Em, ZD, Rm)
         for i in range(2):
             for j in range(2):
-                one = 1.0 if i == j else 0.0
-                Em[i, j, 0] = dn(ZM[i, j, 0] - one)
-                Em[i, j, 1] = up(ZM[i, j, 1] - one)
-        # R = W Z (M − M_p) = Z (M − M_p) − W E Z (M − M_p): the same trick as for M_p⁻¹
-        # below (a correction that is a product of small terms)
-        if every or want < 4:
-            EZD = np.empty((2, 2, 2))
-            _imatmul(Em, ZD, EZD)
-            WEZD = np.empty((2, 2, 2))
-            _imatmul(W, EZD, WEZD)
-            for i in range(2):
-                for j in range(2):
-                    out[2 * i + j, 0], out[2 * i + j, 1] = sub(ZD[i, j, 0], ZD[i, j, 1],
-                                                               WEZD[i, j, 0], WEZD[i, j, 1])
-            if not every:
-                return
-        # M_p⁻¹ = (I + E)⁻¹ Z = Z − W E Z: the correction is a product of two small terms,
-        # so its enclosure is tight where W Z's would be loose by the width of W (it needed
-        # ~10× the boxes)
-        EZ = np.empty((2, 2, 2))
-        Zi = np.empty((2, 2, 2))
-        for i in range(2):
-            for j in range(2):
-                Zi[i, j, 0] = Zi[i, j, 1] = Z[i, j]
-        _imatmul(Em, Zi, EZ)
-        WEZ = np.empty((2, 2, 2))
-        _imatmul(W, EZ, WEZ)
-        Mi = np.empty((2, 2, 2))
-        for i in range(2):
-            for j in range(2):
-                Mi[i, j, 0], Mi[i, j, 1] = sub(Z[i, j], Z[i, j], WEZ[i, j, 0], WEZ[i, j, 1])
-        out[8, 0], out[8, 1] = Mi[0, 0, 0], Mi[0, 0, 1]
-        # M_p⁻¹ is symmetric: its (1, 2) entry lies in both enclosures
-        out[9, 0] = max(Mi[0, 1, 0], Mi[1, 0, 0])
-        out[9, 1] = min(Mi[0, 1, 1], Mi[1, 0, 1])
-        out[10, 0], out[10, 1] = Mi[1, 1, 0], Mi[1, 1, 1]
-        # Coriolis: M_p⁻¹ Δb sin q2 (−(2 v1 v2 + v2²), v1²), |…| ≤ (3 V², V²) per row, so
-        # the bound function |sin q2| (3 |(M_p⁻¹ Δb)_j1| + |(M_p⁻¹ Δb)_j2|), with
-        # M_p⁻¹ Δb = Z Δb − (W E Z) Δb (the first a point times an affine form, tight; the
-        # second small). Enclosed with its lower end too: the search prunes with it.
-        dbl, dbh = _aff_eval(Gb, dl, dh)
-        smax = max(abs(sl), abs(sh))
-        smin = 0.0 if sl <= 0.0 <= sh else min(abs(sl), abs(sh))
-        for j in range(2):
-            hi = 0.0
-            lo = 0.0
-            for k in range(2):
-                w = 3.0 if k == 0 else 1.0
-                pl, ph = scale(Z[j, k], dbl, dbh)
-                ql, qh = mul(WEZ[j, k, 0], WEZ[j, k, 1], dbl, dbh)
-                a, b = sub(pl, ph, ql, qh)
-                hi = up(hi + w * max(abs(a), abs(b)))
-                lo = dn(lo + w * (0.0 if a <= 0.0 <= b else min(abs(a), abs(b))))
-            out[4 + j, 0], out[4 + j, 1] = max(dn(lo * smin), 0.0), up(hi * smax)
-        if not (every or want in (6, 7)):
-            return
-        # gravity: M_p⁻¹ g (ΔG1 cos q1 + ΔG2 cos(q1 + q2), ΔG2 cos(q1 + q2)) = W Z Δg, with
-        # Z Δg's rows as g (z1 cos q1 ΔG1 + (z1 + z2) cos(q1 + q2) ΔG2), ΔG the model's
-        # gravity coefficients minus the plant's (affine forms)
-        g = C[4]
-        c1l, c1h = icos(X[2 * _Q1], X[2 * _Q1 + 1])
-        ul, uh = add(X[2 * _Q1], X[2 * _Q1 + 1], X[2 * _Q2], X[2 * _Q2 + 1])
-        c12l, c12h = icos(ul, uh)
-        H1 = np.empty((_NP + 1, 2))
-        H2 = np.empty((_NP + 1, 2))
-        for r in range(_NP + 1):
-            H1[r, 0], H1[r, 1] = -F[3, r, 1], -F[3, r, 0]
-            H2[r, 0], H2[r, 1] = -F[4, r, 1], -F[4, r, 0]
-        H1[0, 0], H1[0, 1] = add(C[5], C[6], H1[0, 0], H1[0, 1])
-        H2[0, 0], H2[0, 1] = add(C[7], C[8], H2[0, 0], H2[0, 1])
-        zg = np.empty((2, 2))
-        A = np.empty((_NP + 1, 2))
-        for i in range(2):
-            z1, z2 = Z[i, 0], Z[i, 1]
-            s12l, s12h = add(z1, z1, z2, z2)
-            A[:] = 0.0
-            pl, ph = scale(z1, c1l, c1h)
-            _aff_axpy(A, pl, ph, H1)
-            pl, ph = mul(s12l, s12h, c12l, c12h)
-            _aff_axpy(A, pl, ph, H2)
-            pl, ph = _aff_eval(A, dl, dh)
-            zg[i, 0], zg[i, 1] = scale(g, pl, ph)
-        # W Z Δg = Z Δg − W E Z Δg (a small correction again)
-        ezg = np.empty((2, 2))
-        for i in range(2):
-            pl, ph = mul(Em[i, 0, 0], Em[i, 0, 1], zg[0, 0], zg[0, 1])
-            ql, qh = mul(Em[i, 1, 0], Em[i, 1, 1], zg[1, 0], zg[1, 1])
-            ezg[i, 0], ezg[i, 1] = add(pl, ph, ql, qh)
-        for i in range(2):
-            pl, ph = mul(W[i, 0, 0], W[i, 0, 1], ezg[0, 0], ezg[0, 1])
-            ql, qh = mul(W[i, 1, 0], W[i, 1, 1], ezg[1, 0], ezg[1, 1])
-            pl, ph = add(pl, ph, ql, qh)
-            out[6 + i, 0], out[6 + i, 1] = sub(zg[i, 0], zg[i, 1], pl, ph)
-    if every:
-        _model_inverse(e0l, e0h, b0, d0, X, out)
+                out[2 * i + j, 0], out[2 * i + j, 1] = Rm[i, j, 0], Rm[i, j, 1]
+    if every or 4 <= want <= 5 or 8 <= want <= 10:
+        _plant_inverse(X, G, Z, W, Em, dl, dh, out)
+    if every or want in (6, 7):
+        _gravity(X, C, F, Z, W, Em, dl, dh, out)
 
 
 @njit(cache=True)
