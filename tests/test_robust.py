@@ -242,7 +242,7 @@ def _violator(name):
 @pytest.mark.xfail(strict=True, reason="open soundness gap (docs/design.md §11): ±10 % on this "
                    "arm admits no tube, and the worst-case rollout it falls back on violates "
                    "here; strict, so that a fix shows up here and the record is updated")
-@pytest.mark.parametrize("name", ["random-201-23"])
+@pytest.mark.parametrize("name", ["random-201-23", "random-201-10"])
 def test_known_robust_violations_are_still_open(name):
     from bench.runner import run
     assert run(_violator(name), "interval").metrics.max_violation_rad == 0.0
