@@ -12,19 +12,20 @@ limits and for every plant of the declared box:
 
 Each is the supremum of an interval expression over a box of postures and parameters,
 found by branch and bound: every box is evaluated in outward-rounded interval arithmetic
-(:mod:`guard.interval`), a box whose upper bound cannot exceed a value attained (at some
-box's centre) is dropped, the others are bisected. The answer is the largest upper bound
-left, so it is an upper bound whatever the budget; the budget only decides how close to the
-supremum it gets.
+(:mod:`guard.interval`), a box whose upper bound cannot exceed a value attained (at a corner
+of the parameter box, or at some box's centre) by more than the tolerance is settled, the
+others are bisected. The answer is the largest upper bound left, so it is an upper bound
+whatever the budget; the budget only decides how close to the supremum it gets (with very
+wide boxes, ±30 %, or posture ranges of several radians, it runs out far from it: sound,
+loose).
 
-The parameters enter the inertia matrix through four quantities, each increasing in every
-physical parameter, so the box's image in them is bounded by the box's two corners:
-``J1 = I1 + m1 lc1²``, ``K = m2 l1²``, ``L = m2 lc2²`` and ``I2``; then ``b = √(K L)``,
-``d = I2 + L``, ``a − d = J1 + K`` and ``det M = J1 d + K I2 + K L sin² q2``, a sum of
-positive terms (so no plant of the box is singular, which independent bounds on ``a, b, d``
-would admit). Treating the four as independent over-approximates the box (it forgets that
-``K`` and ``L`` share ``m2``): sound, a little wider. The gravity coefficients
-``m1 lc1 + m2 l1`` and ``m2 lc2`` are taken as two more independent intervals.
+The box's coordinates are ``J1 = I1 + m1 lc1²``, ``m2``, ``l1``, ``lc2``, ``I2`` and
+``S1 = m1 lc1`` (for gravity): ``J1`` and ``S1`` rise with every parameter, so the box's two
+corners bound them, and the inertia matrix is ``e = J1 + m2 l1²``, ``d = I2 + m2 lc2²``,
+``b = m2 l1 lc2`` of those, which keeps the correlations that make no plant of the box near
+singular (independent bounds on ``a, b, d``, or on ``m2 l1²`` and ``m2 lc2²``, lose them).
+``J1`` and ``S1`` taken independently over-approximate the box (they share ``m1`` and
+``lc1``): sound, wider for gravity only. docs/design.md §11 has the measurements.
 """
 from __future__ import annotations
 
@@ -406,13 +407,16 @@ def _evaluate_all(boxes, C, k, hi, lo):
     for n in range(boxes.shape[0]):
         _evaluate(boxes[n], C, out, k)
         hi[n] = max(abs(out[k, 0]), abs(out[k, 1]))
+        if not hi[n] <= np.inf:
+            # a NaN (only from an overflow) bounds nothing: count it as unbounded
+            hi[n] = np.inf
         for j in range(_ND):
             m = 0.5 * (boxes[n, 2 * j] + boxes[n, 2 * j + 1])
             mid[2 * j] = m
             mid[2 * j + 1] = m
         _evaluate(mid, C, out, k)
         a, b = out[k, 0], out[k, 1]
-        lo[n] = 0.0 if a <= 0.0 <= b else min(abs(a), abs(b))
+        lo[n] = 0.0 if (a <= 0.0 <= b or not (a == a and b == b)) else min(abs(a), abs(b))
 
 
 def _incumbent(box0, C, k, dims) -> float:

@@ -479,8 +479,10 @@ def _scan_coefficients(P, arm, lo, hi) -> dict:
     out = {"a1_0": en["R11"], "a2_0": en["R12"], "a1_1": en["R21"], "a2_1": en["R22"],
            "cor_0": en["C1"], "cor_1": en["C2"], "g_0": en["G1"], "g_1": en["G2"],
            "minv": (en["MI11"], en["MI12"], en["MI22"]),
-           # a plant's |M⁻¹| entries against the model's: the largest ratio of the bounds
-           "fm": max(1.0, en["PMI11"] / en["MI11"], en["PMI12"] / en["MI12"], en["PMI22"] / en["MI22"])}
+           # a plant's |M⁻¹| entries against the model's: the largest ratio of the bounds,
+           # an ulp up so that fm · MI is not below PMI after the division's rounding
+           "fm": max(1.0, en["PMI11"] / en["MI11"], en["PMI12"] / en["MI12"],
+                     en["PMI22"] / en["MI22"]) * (1 + 2.0 ** -50)}
     # the shape of the braking box (its realizability is checked, in interval arithmetic,
     # wherever it is used: braking_scale): the largest |M| entries and gravity torques over
     # every posture, sampled
