@@ -447,8 +447,9 @@ def _incumbent(box0, C, k, dims) -> float:
 def _supremum(box0: np.ndarray, C: np.ndarray, k: int, tol: float, budget: int) -> float:
     """Upper bound of ``sup |quantity k|`` over ``box0``: within ``tol`` (relative) of the
     supremum, unless ``budget`` box evaluations run out first (then looser, still an upper
-    bound). ``best``, the largest value found at a box's centre, is a lower bound of the
-    supremum; every box whose upper bound exceeds ``best (1 + tol)`` is bisected."""
+    bound). ``best``, the largest value found at a point (a corner of the parameter box on a
+    grid of postures, or a box's centre), is a lower bound of the supremum; every box whose
+    upper bound exceeds ``best (1 + tol)`` is bisected."""
     dims = [j for j in range(_ND) if _DEPENDS[k, j] and box0[2 * j + 1] > box0[2 * j]]
     # widths a split is judged against: a parameter's whole range, but a posture's
     # POSTURE_SCALE radians (the quantities turn with sin and cos of the posture, and a

@@ -196,7 +196,7 @@ def test_terminal_sets_map_into_themselves_on_samples(case):
 
 
 def test_too_large_a_box_certifies_nothing_and_says_so():
-    # ±10 % and noise on the paper arm: one step late, no brake's terminal sets contract
+    # ±10 % and noise on the paper arm: no brake of TUBE_CAPS has terminal sets that verify
     declared = GuardParams(param_uncertainty=0.1, noise_q=1e-4, noise_dq=1e-3)
     P = param_vector(PAPER_ARM, PAPER_HIGH, 0.001, declared)
     assert P[L.P_TOK] == 0.0
