@@ -37,7 +37,7 @@ from numba import njit
 
 from .interval import add, div, dn, icos, isin, mul, scale, sqr, sub, up
 
-__all__ = ["KINDS", "Enclosure", "deviation_bounds"]
+__all__ = ["KINDS", "deviation_bounds"]
 
 #: The quantities bounded, in the order of :func:`_evaluate`'s rows.
 KINDS = ("R11", "R12", "R21", "R22", "C1", "C2", "G1", "G2",
@@ -503,19 +503,15 @@ def _supremum(box0: np.ndarray, C: np.ndarray, k: int, tol: float, budget: int) 
 POSTURE_SCALE = 0.25
 
 
-class Enclosure(dict):
-    """The suprema of :data:`KINDS` (a ``dict``), with how they were found."""
-
-
 def deviation_bounds(model, lo, hi, q_min, q_max, tol: float = 0.01,
-                     budget: int = 40_000) -> Enclosure:
+                     budget: int = 40_000) -> dict:
     """Sound bounds of every quantity of :data:`KINDS` over postures ``q_min ≤ q ≤ q_max``
     [rad] and every plant whose parameters lie between the :class:`guard.params.ArmParams`
     ``lo`` and ``hi`` (the model ``model`` among them).
 
     Returns
     -------
-    Enclosure
+    dict
         ``{kind: bound}``; ``R*`` dimensionless, ``C*`` [rad/s² per (rad/s)²], ``G*``
         [rad/s²], ``PMI*``, ``MI*`` [1/(kg·m²)].
     """
@@ -531,7 +527,7 @@ def deviation_bounds(model, lo, hi, q_min, q_max, tol: float = 0.01,
     # the kernels' model is the floats a0, b0, d0, g10, g20 themselves: a0 − d0 and the
     # divisions by g round, so they enter as intervals one ulp wide each way
     C = np.array([dn(a0 - d0), up(a0 - d0), b0, d0, g, dn(G10), up(G10), dn(G20), up(G20)])
-    out = Enclosure()
+    out = {}
     for k, name in enumerate(KINDS):
         if name in ("G1", "G2") and g == 0.0:
             out[name] = 0.0

@@ -19,6 +19,7 @@ import pytest
 from guard import PAPER_ARM, PAPER_HIGH, GuardParams
 from guard import enclosure as E
 from guard import layout as L
+from guard.dynamics import mass_matrix
 from guard.guard import param_vector
 from guard.params import ArmParams, Limits
 from guard.robust import param_box
@@ -38,9 +39,9 @@ def _plants(arm, lo, hi, rng, n):
     return out
 
 
-def _M(p, c):
-    a, b, d, _, _ = p.model_vector()
-    return np.array([[a + 2 * b * c, d + b * c], [d + b * c, d]])
+def _M(p, q2):
+    m11, m12, m22 = mass_matrix(p.model_vector(), q2)
+    return np.array([[m11, m12], [m12, m22]])
 
 
 def _sampled(arm, lim, lo, hi, rng, n_plants=60, n_q=25):
@@ -50,13 +51,13 @@ def _sampled(arm, lim, lo, hi, rng, n_plants=60, n_q=25):
     _, b0, _, g10, g20 = arm.model_vector()
     for q2 in np.linspace(lim.q_min[1], lim.q_max[1], n_q):
         c, s = np.cos(q2), np.sin(q2)
-        M = _M(arm, c)
+        M = _M(arm, q2)
         Mi = np.linalg.inv(M)
         sup["MI11"] = max(sup["MI11"], abs(Mi[0, 0]))
         sup["MI12"] = max(sup["MI12"], abs(Mi[0, 1]))
         sup["MI22"] = max(sup["MI22"], abs(Mi[1, 1]))
         for p in plants:
-            Mp = _M(p, c)
+            Mp = _M(p, q2)
             Pi = np.linalg.inv(Mp)
             R = Pi @ (M - Mp)
             for i, j in itertools.product(range(2), range(2)):
