@@ -50,7 +50,7 @@ def _sampled(arm, lim, lo, hi, rng, n_plants=60, n_q=25):
     plants = _plants(arm, lo, hi, rng, n_plants)
     _, b0, _, g10, g20 = arm.model_vector()
     for q2 in np.linspace(lim.q_min[1], lim.q_max[1], n_q):
-        c, s = np.cos(q2), np.sin(q2)
+        s = np.sin(q2)
         M = _M(arm, q2)
         Mi = np.linalg.inv(M)
         sup["MI11"] = max(sup["MI11"], abs(Mi[0, 0]))
