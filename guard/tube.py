@@ -173,17 +173,18 @@ def _dev(P, al1, al2, V):
 
 
 @njit(cache=True, inline="always")
-def _beta_bound(P, al1, al2, V, nq1, nq2, nv1, nv2, x1, x2):
-    """Per joint, a bound [rad/s²] on true acceleration − β_r's command over one step,
-    assuming it is at most ``x`` throughout: a plant of the box, and the torque computed
-    at a point ``n`` off the true state at the step's start and a step's motion off it at
-    any instant of the step (speeds ≤ ``V`` at its start)."""
+def _beta_bound(P, al1, al2, V, nq1, nq2, nv1, nv2, x1, x2, t):
+    """Per joint, a bound [rad/s²] on true acceleration − β_r's command at the instant ``t``
+    [s] of a step, assuming it is at most ``x`` throughout: a plant of the box, and the torque
+    computed at a point ``n`` off the true state at the step's start and the motion up to
+    ``t`` off it (speeds ≤ ``V`` at its start). As a function of ``t`` it is convex and
+    nondecreasing (sums and products of nonnegative nondecreasing convex terms)."""
     dt = P[P_DT]
     em1 = al1 + x1
     em2 = al2 + x2
     W = V + max(em1, em2) * dt
-    d1, d2 = _torque_error(P, nq1 + W * dt + 0.5 * em1 * dt * dt, nq2 + W * dt + 0.5 * em2 * dt * dt,
-                           nv1 + em1 * dt, nv2 + em2 * dt, al1, al2, W)
+    d1, d2 = _torque_error(P, nq1 + W * t + 0.5 * em1 * t * t, nq2 + W * t + 0.5 * em2 * t * t,
+                           nv1 + em1 * t, nv2 + em2 * t, al1, al2, W)
     g1, g2 = _accel_error(P, d1, d2, P[P_TFM])
     e1, e2 = _dev(P, al1, al2, W)
     return e1 + g1, e2 + g2
@@ -191,16 +192,25 @@ def _beta_bound(P, al1, al2, V, nq1, nq2, nv1, nv2, x1, x2):
 
 @njit(cache=True)
 def beta_disturbance(P, al1, al2, V, nq1, nq2, nv1, nv2):
-    """``(ok, E1, E2)``: :func:`_beta_bound` made self-consistent, an ``E`` with
-    ``bound(E) ≤ E`` (the disturbance the within-step motion assumed), by doubling a first
-    guess; ``ok`` False when four doublings do not reach one."""
-    x1, x2 = _beta_bound(P, al1, al2, V, nq1, nq2, nv1, nv2, 0.0, 0.0)
+    """``(ok, E1, E2)``: a bound on the true acceleration − β_r's command *averaged* over a
+    step, enough for the step's end state and for every instant's position and speed change.
+
+    First a pointwise bound ``x`` with ``bound(x) ≤ x`` at the step's end (the disturbance the
+    within-step motion assumed), by doubling a first guess; ``ok`` False when four doublings
+    do not reach one. Then, the error ``F(t)`` being convex and nondecreasing in ``t``, its
+    mean over ``[0, t]`` is at most ``(F(0) + F(t))/2 ≤ (F(0) + F(δt))/2``, and so is its
+    mean under the weight ``(t − τ)`` the position integrates it with: that chord value is
+    returned. (Using ``F(δt)`` throughout charged a whole step's motion from the start; at
+    δt = 10 ms with a light distal link it kept every terminal set from contracting.)"""
+    dt = P[P_DT]
+    x1, x2 = _beta_bound(P, al1, al2, V, nq1, nq2, nv1, nv2, 0.0, 0.0, dt)
     for _ in range(4):
         x1 = 2.0 * x1 + 1e-12
         x2 = 2.0 * x2 + 1e-12
-        f1, f2 = _beta_bound(P, al1, al2, V, nq1, nq2, nv1, nv2, x1, x2)
+        f1, f2 = _beta_bound(P, al1, al2, V, nq1, nq2, nv1, nv2, x1, x2, dt)
         if f1 <= x1 and f2 <= x2:
-            return True, f1, f2
+            z1, z2 = _beta_bound(P, al1, al2, V, nq1, nq2, nv1, nv2, x1, x2, 0.0)
+            return True, 0.5 * (z1 + f1), 0.5 * (z2 + f2)
     return False, x1, x2
 
 

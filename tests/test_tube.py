@@ -32,6 +32,10 @@ CASES = [  # (limits, dt, declared): each verifies its terminal sets
     (PAPER_HIGH, 0.002, dict(param_uncertainty=0.02, noise_q=5e-5, noise_dq=5e-4)),
     # the widest box the paper arm has a tube for: β_r's gentle brake, slow terminal sets
     (PAPER_HIGH, 0.001, dict(param_uncertainty=0.1)),
+    # both at once: the mean in-step disturbance (beta_disturbance's chord) lets it verify
+    (PAPER_HIGH, 0.001, dict(param_uncertainty=0.1, noise_q=1e-4, noise_dq=1e-3)),
+    # the longest period: the in-step motion's share of the disturbance is largest
+    (PAPER_HIGH, 0.005, dict(noise_q=1e-4, noise_dq=1e-3)),
 ]
 
 
@@ -125,7 +129,9 @@ def test_the_tube_holds_every_sampled_true_path(case, lag):
     kb = P[L.P_KBUF] / dt
     plants = _true_vectors(lim, dt, declared, rng, n=2)
     checked = 0
-    for trial in range(12):
+    for trial in range(36):
+        if trial >= 12 and checked > 1000:  # long periods make short plans: more of them
+            break
         # a start box, moving toward a limit, that the tube certifies
         q0 = rng.uniform(np.array(lim.q_min) * 0.5, np.array(lim.q_max) * 0.5)
         v0 = rng.uniform(-0.5, 0.5, 2) * np.array(lim.v_max)
@@ -196,8 +202,8 @@ def test_terminal_sets_map_into_themselves_on_samples(case):
 
 
 def test_too_large_a_box_certifies_nothing_and_says_so():
-    # ±10 % and noise on the paper arm: no brake of TUBE_CAPS has terminal sets that verify
-    declared = GuardParams(param_uncertainty=0.1, noise_q=1e-4, noise_dq=1e-3)
+    # ±20 % and noise on the paper arm: no brake of TUBE_CAPS has terminal sets that verify
+    declared = GuardParams(param_uncertainty=0.2, noise_q=1e-4, noise_dq=1e-3)
     P = param_vector(PAPER_ARM, PAPER_HIGH, 0.001, declared)
     assert P[L.P_TOK] == 0.0
     assert not T.tube_plan(P, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, False, 0, 0, 0, 0, 0.0)[0]
