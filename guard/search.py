@@ -450,10 +450,11 @@ def target_velocity(P, s, tn1, tn2, qn1, qn2):
 
 
 @njit(cache=True)
-def rescheduled(P, s, cq, cv, box, wt1, wt2, ray, xj, bj, timing):
+def rescheduled(P, s, cq, cv, box, wt1, wt2, ray, xj, bj, timing, beat=np.inf):
     """The paper's rescheduling: the certified velocity nearest the target ``wt``, by
     branch-and-bound over ``box`` = Q0 (seeded with the ray point ``ray``), refined by point
-    bisection, then accepted on the exact step (:func:`accept`).
+    bisection, then accepted on the exact step (:func:`accept`). ``beat``: an objective a
+    caller already has (:func:`_branch_and_bound`).
 
     Returns ``(have, t1, t2, w1, w2, objective, boxes)``.
     """
@@ -473,7 +474,7 @@ def rescheduled(P, s, cq, cv, box, wt1, wt2, ray, xj, bj, timing):
             best = (yr1 - wt1) ** 2 + (yr2 - wt2) ** 2
     if nonempty:
         found, b1, b2, best, boxes = _branch_and_bound(
-            P, s, cq, cv, lo1, hi1, lo2, hi2, wt1, wt2, found, b1, b2, best, boxes)
+            P, s, cq, cv, lo1, hi1, lo2, hi2, wt1, wt2, found, b1, b2, best, boxes, beat)
     if not found:
         return False, 0.0, 0.0, 0.0, 0.0, np.inf, boxes
     r1, r2, boxes = _refine(P, s, cq, cv, _clip(wt1, lo1, hi1), _clip(wt2, lo2, hi2),
@@ -597,16 +598,23 @@ def guard_kernel(P, q1, q2, dq1, dq2, tn1, tn2, qn1, qn2, pu1, pu2, timing, chai
     cq, cv = corrections(P, s, tc1, tc2, zn)
     box = initial_box(P, s, cq, cv)
     ray = ray_candidate(P, s, cq, cv)
-    have, bt1, bt2, bw1, bw2, bobj, nb = rescheduled(P, s, cq, cv, box, wt1, wt2, ray,
-                                                     xj, bj, timing)
-    boxes += nb
     if P[P_ROLLOUT] == 0.0:
+        have, bt1, bt2, bw1, bw2, bobj, nb = rescheduled(P, s, cq, cv, box, wt1, wt2, ray,
+                                                         xj, bj, timing)
+        boxes += nb
         if not have:
             ok, t1, t2 = _foil_ray(P, s, ray)
             if ok:
                 return t1, t2, MODE_RESCHEDULED, boxes, ray[0], ray[1]
     else:
+        # The line search first (a dozen exact checks): its objective bounds the
+        # branch-and-bound, which then explores only boxes that could beat it by more than
+        # ε. Searched the other way round, the branch-and-bound spent its whole budget
+        # (200 boxes, 0.5-2 ms) on steps the line search then won.
         ok, t1, t2, c1, c2, obj, nb = toward_goal(P, s, wt1, wt2, goal, xj, bj, timing)
+        boxes += nb
+        have, bt1, bt2, bw1, bw2, bobj, nb = rescheduled(P, s, cq, cv, box, wt1, wt2, ray,
+                                                         xj, bj, timing, obj if ok else np.inf)
         boxes += nb
         if ok and obj < bobj:
             have = True
@@ -662,9 +670,12 @@ def _coordinate_push(P, s, t1, t2, ga1, ga2, xj, bj, timing, boxes):
 
 
 @njit(cache=True)
-def _branch_and_bound(P, s, cq, cv, lo1, hi1, lo2, hi2, wt1, wt2, found, b1, b2, best, boxes):
+def _branch_and_bound(P, s, cq, cv, lo1, hi1, lo2, hi2, wt1, wt2, found, b1, b2, best, boxes,
+                      beat=np.inf):
     """Best-first branch-and-bound over boxes of the next Euler velocity (paper §IV-B),
-    ordered by the objective's exact lower bound; returns the incumbent."""
+    ordered by the objective's exact lower bound; returns the incumbent. ``beat``: an
+    objective already attained elsewhere (the line search's); boxes that cannot improve on
+    it by more than ε are not explored."""
     budget = int(P[P_BUDGET])
     cap = 2 * budget + 2
     L1 = np.empty(cap)
@@ -683,7 +694,7 @@ def _branch_and_bound(P, s, cq, cv, lo1, hi1, lo2, hi2, wt1, wt2, found, b1, b2,
                 k = j
         lbk = LB[k]
         # No box left can beat the incumbent by more than ε (in velocity distance).
-        if found and lbk >= (math.sqrt(best) - eps) ** 2:
+        if (found or beat < np.inf) and lbk >= (math.sqrt(min(best, beat)) - eps) ** 2:
             break
         l1, u1, l2, u2 = L1[k], H1[k], L2[k], H2[k]
         n -= 1
