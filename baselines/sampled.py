@@ -21,7 +21,8 @@ class SampledGuard(IntervalGuard):
     def __init__(self, arm, limits, dt, n_samples: int = 5, **params):
         if not isinstance(n_samples, int) or n_samples < 1:
             raise ValueError(f"n_samples must be an integer >= 1, got {n_samples!r}")
-        super().__init__(arm, limits, dt, GuardParams(**params))
+        # the paper's search is the branch-and-bound alone: it keeps the larger budget
+        super().__init__(arm, limits, dt, GuardParams(**{"max_boxes": 200, **params}))
         self.n_samples = n_samples
         self.P[P_SAMPLES] = n_samples
         # The paper's acceptance: the sampled path check alone, without the backup plan.

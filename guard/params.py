@@ -146,7 +146,10 @@ class GuardParams:
         (guard stepped before the plant), 1 for a Jacobi master. The default, −1, is for an
         unknown master: every torque is certified both applied at once and one step late.
     max_boxes : int
-        Box budget of one branch-and-bound call.
+        Box budget of one branch-and-bound call. Its search runs after the line search toward
+        the goal and only has to beat it; measured on five library scenarios at 1 ms, a
+        budget of 200 instead of 50 changed no excess RMS but sine-low's (7.87e-3 against
+        8.06e-3 rad), for 3.4× the boxes at p99 (``benchmarks/latency.py``).
     max_cell_depth : int
         Bisection depth of the stopping-path parameter ρ inside one certificate.
     objective : str
@@ -176,7 +179,7 @@ class GuardParams:
     delay_steps: int = _f(-1, None, "steps of actuation delay the master adds: 0 Gauss-Seidel "
                           "(guard before plant), 1 Jacobi; -1 (default) unknown: every torque "
                           "is certified for both")
-    max_boxes: int = _f(200, None, "box budget of one branch-and-bound call")
+    max_boxes: int = _f(50, None, "box budget of one branch-and-bound call")
     max_cell_depth: int = _f(4, None, "bisection depth of the stopping-path parameter")
     objective: str = _f("nominal", None, "'nominal' (closest to the nominal velocity) or "
                         "'paper' (eq 30)")

@@ -333,3 +333,43 @@ def test_kernel_input_check_agrees_with_classify_inputs(params):
     r[L.R_DQ1] = np.nan
     assert not inputs_ok(g.P, 0.0, 0.0, 0.0, 0.0, r, 0.0, 0.0, IMPOSSIBLE_POSITION,
                          IMPOSSIBLE_SPEED, SPEED_TOLERANCE)
+
+
+def test_branch_and_bound_returns_only_certified_points_that_beat_its_bound(runs_1ms):
+    # The line search's objective bounds the branch-and-bound (guard_kernel): what it then
+    # returns must be certified and better, and it must not search more than unbounded.
+    from guard.dynamics import zoh_step
+    from guard.layout import P_NSUB, P_DT
+    from guard.search import _branch_and_bound, certify_box, corrections, initial_box, step_context
+    g = IntervalGuard(PAPER_ARM, PAPER_HIGH, 1e-3)
+    P = g.P
+    tr = runs_1ms["paper-high"]
+    n = len(tr.mode)
+    steps = [k for k in range(n) if tr.mode[k] == Mode.RESCHEDULED][::40]
+    assert len(steps) >= 20
+    tried = improved = 0
+    for k in steps:
+        q1, q2, v1, v2 = tr.q[k][0], tr.q[k][1], tr.dq[k][0], tr.dq[k][1]
+        s = step_context(P, q1, q2, v1, v2)
+        zn = zoh_step(P, q1, q2, v1, v2, tr.tau[k][0], tr.tau[k][1], P[P_DT], int(P[P_NSUB]))
+        cq, cv = corrections(P, s, tr.tau[k][0], tr.tau[k][1], zn)
+        lo1, hi1, lo2, hi2, nonempty = initial_box(P, s, cq, cv)
+        if not nonempty:
+            continue
+        for wt1, wt2 in ((hi1 + 0.1, hi2 + 0.1), (lo1 - 0.1, hi2 + 0.1), (hi1 + 0.1, lo2 - 0.1)):
+            found, b1, b2, best, nb = _branch_and_bound(P, s, cq, cv, lo1, hi1, lo2, hi2, wt1, wt2,
+                                                        False, 0.0, 0.0, np.inf, 0)
+            if not found:
+                continue
+            tried += 1
+            assert certify_box(P, s, b1, b1, b2, b2, cq, cv) == 1
+            # bounded by a worse objective than its own answer: it must still find one better
+            # than the bound, certified; bounded by its own, anything it returns is better
+            for beat in (4.0 * best + 1e-6, best):
+                f2, c1, c2, best2, nb2 = _branch_and_bound(P, s, cq, cv, lo1, hi1, lo2, hi2,
+                                                           wt1, wt2, False, 0.0, 0.0, np.inf, 0, beat)
+                assert nb2 <= nb
+                if f2:
+                    assert best2 < beat and certify_box(P, s, c1, c1, c2, c2, cq, cv) == 1
+                    improved += beat > best
+    assert tried >= 20 and improved >= 1
