@@ -149,7 +149,7 @@ class GuardParams:
         Box budget of one branch-and-bound call. Its search runs after the line search toward
         the goal and only has to beat it; measured on five library scenarios at 1 ms, a
         budget of 200 instead of 50 changed no excess RMS but sine-low's (7.87e-3 against
-        8.06e-3 rad), for 3.4× the boxes at p99 (``benchmarks/latency.py``).
+        8.06e-3 rad), for 3.4× the boxes at p99 (docs/design.md §4.5).
     max_cell_depth : int
         Bisection depth of the stopping-path parameter ρ inside one certificate.
     objective : str

@@ -200,8 +200,8 @@ def beta_disturbance(P, al1, al2, V, nq1, nq2, nv1, nv2):
     do not reach one. Then, the error ``F(t)`` being convex and nondecreasing in ``t``, its
     mean over ``[0, t]`` is at most ``(F(0) + F(t))/2 ≤ (F(0) + F(δt))/2``, and so is its
     mean under the weight ``(t − τ)`` the position integrates it with: that chord value is
-    returned. (Using ``F(δt)`` throughout charged a whole step's motion from the start; at
-    δt = 10 ms with a light distal link it kept every terminal set from contracting.)"""
+    returned. (Charging ``F(δt)`` from the step's start counted the within-step motion
+    twice over: the paper arm with ±10 % and noise had no tube at 1 ms because of it.)"""
     dt = P[P_DT]
     x1, x2 = _beta_bound(P, al1, al2, V, nq1, nq2, nv1, nv2, 0.0, 0.0, dt)
     for _ in range(4):

@@ -229,3 +229,43 @@ def test_inertia_bounds_widen_the_plant_factor():
                                                                I2_min=PAPER_ARM.I2 * 0.8,
                                                                I2_max=PAPER_ARM.I2 * 1.2))
     assert P[L.P_TFM] > 1.0
+
+
+@pytest.mark.parametrize("k", [0, 5, 6])
+def test_the_mean_in_step_disturbance_bounds_every_instant(k):
+    # beta_disturbance returns (F(0) + F(δt))/2 for a convex nondecreasing F(t): that must
+    # bound the mean of F over [0, t] and its (t − τ)-weighted mean, for every t ≤ δt
+    # (integrated here by the trapezoid rule, which overestimates a convex integrand)
+    lim, dt, declared = CASES[k]
+    P = param_vector(PAPER_ARM, lim, dt, GuardParams(**declared))
+    rng = np.random.default_rng(7)
+    t = np.linspace(0.0, dt, 401)
+    checked = 0
+    for _ in range(150):
+        al = rng.uniform(0, 1, 2) * np.array([P[L.P_TACC1], P[L.P_TACC2]])
+        V = rng.uniform(0, 1) * max(lim.v_max)
+        nq = P[L.P_NQ] + rng.uniform(0, 1, 2) * V * dt
+        nv = P[L.P_NDQ] + rng.uniform(0, 0.2, 2) * al * dt
+        ok, E1, E2 = T.beta_disturbance(P, al[0], al[1], V, nq[0], nq[1], nv[0], nv[1])
+        if not ok:
+            continue
+        # the pointwise bound the bootstrap found: the doubling's x, recomputed the same way
+        x = np.array(T._beta_bound(P, al[0], al[1], V, nq[0], nq[1], nv[0], nv[1], 0.0, 0.0, dt))
+        for _ in range(4):
+            x = 2.0 * x + 1e-12
+            f = np.array(T._beta_bound(P, al[0], al[1], V, nq[0], nq[1], nv[0], nv[1], *x, dt))
+            if np.all(f <= x):
+                break
+        F = np.array([T._beta_bound(P, al[0], al[1], V, nq[0], nq[1], nv[0], nv[1], *x, ti)
+                      for ti in t])
+        assert np.all(np.diff(F, axis=0) >= -1e-12 * F.max())          # nondecreasing
+        assert np.all(np.diff(F, 2, axis=0) >= -1e-9 * F.max())        # convex
+        assert np.all(F[-1] <= x + 1e-15)                               # the bootstrap's x
+        E = np.array([E1, E2])
+        for j in range(1, len(t)):
+            seg = F[: j + 1]
+            mean = np.trapezoid(seg, t[: j + 1], axis=0) / t[j]
+            wmean = np.trapezoid(seg * (t[j] - t[: j + 1])[:, None], t[: j + 1], axis=0) / (0.5 * t[j] ** 2)
+            assert np.all(mean <= E * (1 + 1e-12)) and np.all(wmean <= E * (1 + 1e-12))
+        checked += 1
+    assert checked >= 50
