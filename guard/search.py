@@ -607,10 +607,6 @@ def guard_kernel(P, q1, q2, dq1, dq2, tn1, tn2, qn1, qn2, pu1, pu2, timing, chai
             if ok:
                 return t1, t2, MODE_RESCHEDULED, boxes, ray[0], ray[1]
     else:
-        # The line search first (a dozen exact checks): its objective bounds the
-        # branch-and-bound, which then explores only boxes that could beat it by more than
-        # ε. Searched the other way round, the branch-and-bound spent its whole budget
-        # (200 boxes, 0.5-2 ms) on steps the line search then won.
         ok, t1, t2, c1, c2, obj, nb = toward_goal(P, s, wt1, wt2, goal, xj, bj, timing)
         boxes += nb
         have, bt1, bt2, bw1, bw2, bobj, nb = rescheduled(P, s, cq, cv, box, wt1, wt2, ray,
@@ -675,7 +671,8 @@ def _branch_and_bound(P, s, cq, cv, lo1, hi1, lo2, hi2, wt1, wt2, found, b1, b2,
     """Best-first branch-and-bound over boxes of the next Euler velocity (paper §IV-B),
     ordered by the objective's exact lower bound; returns the incumbent. ``beat``: an
     objective already attained elsewhere (the line search's); boxes that cannot improve on
-    it by more than ε are not explored."""
+    it by more than ε are not explored (docs/design.md §4.5: run first, the branch-and-bound
+    spent its whole budget on steps the line search then won)."""
     budget = int(P[P_BUDGET])
     cap = 2 * budget + 2
     L1 = np.empty(cap)
