@@ -195,13 +195,24 @@ def beta_disturbance(P, al1, al2, V, nq1, nq2, nv1, nv2):
     """``(ok, E1, E2)``: a bound on the true acceleration − β_r's command *averaged* over a
     step, enough for the step's end state and for every instant's position and speed change.
 
-    First a pointwise bound ``x`` with ``bound(x) ≤ x`` at the step's end (the disturbance the
-    within-step motion assumed), by doubling a first guess; ``ok`` False when four doublings
-    do not reach one. Then, the error ``F(t)`` being convex and nondecreasing in ``t``, its
-    mean over ``[0, t]`` is at most ``(F(0) + F(t))/2 ≤ (F(0) + F(δt))/2``, and so is its
+    First a pointwise bound ``x`` with ``bound(x) ≤ x`` at the step's end
+    (:func:`pointwise_disturbance`); ``ok`` False when there is none. Then, the error
+    ``F(t)`` being convex and nondecreasing in ``t``, its mean over ``[0, t]`` is at most ``(F(0) + F(t))/2 ≤ (F(0) + F(δt))/2``, and so is its
     mean under the weight ``(t − τ)`` the position integrates it with: that chord value is
     returned. (Charging ``F(δt)`` from the step's start counted the within-step motion
     twice over: the paper arm with ±10 % and noise had no tube at 1 ms because of it.)"""
+    ok, x1, x2, f1, f2 = pointwise_disturbance(P, al1, al2, V, nq1, nq2, nv1, nv2)
+    if not ok:
+        return False, x1, x2
+    z1, z2 = _beta_bound(P, al1, al2, V, nq1, nq2, nv1, nv2, x1, x2, 0.0)
+    return True, 0.5 * (z1 + f1), 0.5 * (z2 + f2)
+
+
+@njit(cache=True)
+def pointwise_disturbance(P, al1, al2, V, nq1, nq2, nv1, nv2):
+    """``(ok, x1, x2, f1, f2)``: the pointwise bound ``x`` :func:`beta_disturbance` rests on,
+    with ``F(δt) = f ≤ x`` (the disturbance the within-step motion assumed), found by
+    doubling a first guess; ``ok`` False when four doublings do not reach one."""
     dt = P[P_DT]
     x1, x2 = _beta_bound(P, al1, al2, V, nq1, nq2, nv1, nv2, 0.0, 0.0, dt)
     for _ in range(4):
@@ -209,9 +220,8 @@ def beta_disturbance(P, al1, al2, V, nq1, nq2, nv1, nv2):
         x2 = 2.0 * x2 + 1e-12
         f1, f2 = _beta_bound(P, al1, al2, V, nq1, nq2, nv1, nv2, x1, x2, dt)
         if f1 <= x1 and f2 <= x2:
-            z1, z2 = _beta_bound(P, al1, al2, V, nq1, nq2, nv1, nv2, x1, x2, 0.0)
-            return True, 0.5 * (z1 + f1), 0.5 * (z2 + f2)
-    return False, x1, x2
+            return True, x1, x2, f1, f2
+    return False, x1, x2, x1, x2
 
 
 @njit(cache=True, inline="always")

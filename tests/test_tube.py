@@ -249,13 +249,9 @@ def test_the_mean_in_step_disturbance_bounds_every_instant(k):
         ok, E1, E2 = T.beta_disturbance(P, al[0], al[1], V, nq[0], nq[1], nv[0], nv[1])
         if not ok:
             continue
-        # the pointwise bound the bootstrap found: the doubling's x, recomputed the same way
-        x = np.array(T._beta_bound(P, al[0], al[1], V, nq[0], nq[1], nv[0], nv[1], 0.0, 0.0, dt))
-        for _ in range(4):
-            x = 2.0 * x + 1e-12
-            f = np.array(T._beta_bound(P, al[0], al[1], V, nq[0], nq[1], nv[0], nv[1], *x, dt))
-            if np.all(f <= x):
-                break
+        # the pointwise bound the chord rests on
+        _, x1, x2, _, _ = T.pointwise_disturbance(P, al[0], al[1], V, nq[0], nq[1], nv[0], nv[1])
+        x = np.array([x1, x2])
         F = np.array([T._beta_bound(P, al[0], al[1], V, nq[0], nq[1], nv[0], nv[1], *x, ti)
                       for ti in t])
         assert np.all(np.diff(F, axis=0) >= -1e-12 * F.max())          # nondecreasing
