@@ -404,6 +404,74 @@ def initial_box(P, s, cq, cv):
     return contract_torque(P, s, lo[0], hi[0], lo[1], hi[1])
 
 
+#: Fraction of ``v_max`` the search aims at most.
+VMAX_AIM = 0.999
+
+#: Fraction of the one-joint deceleration :func:`braking_curve` aims with: the posture,
+#: the Coriolis torque and the other joint's needs change during a stop.
+CURVE_SHARE = 1.0
+
+
+@njit(cache=True, inline="always")
+def _one_joint_decel(mii, mij, hi, hj, ti, tj, sign):
+    """Deceleration [rad/s²] joint ``i`` gets, moving in direction ``sign``, with the other
+    joint's acceleration held at zero (its torque ``mij a + hj`` within its limit)."""
+    # a = −sign·D: the torque of joint i is mii a + hi, of joint j mij a + hj
+    d = (ti + sign * hi) / mii
+    if mij != 0.0:
+        k = sign * mij
+        d = min(d, (tj + hj) / k if k > 0.0 else (tj - hj) / -k)
+    return d
+
+
+@njit(cache=True)
+def braking_curve(P, s, ms):
+    """Speeds [rad/s] up to which each joint may move toward each of its limits (``(up1,
+    dn1, up2, dn2)``, magnitudes): ``√(2 D d)``, ``d`` the distance to the limit less
+    ``ms``, ``D`` :data:`CURVE_SHARE` of the deceleration the joint gets alone at this state.
+
+    Why: the certificate lets the nominal run until its plan is the last one that stops in
+    time, and that plan may stop one joint only by sacrificing the other's motion (the
+    coupling: random-2, joint 2 braked by 190 rad/s² for joint 1 to stop). Aiming under a
+    one-joint braking curve starts the stop earlier, gently, with the other joint free. A
+    joint that cannot brake alone here gets no curve (``inf``): the search then does as
+    before. This is an aim only; what is applied is certified as ever.
+    """
+    tm1 = P[P_TMAX1]
+    tm2 = P[P_TMAX2]
+    out = [np.inf, np.inf, np.inf, np.inf]
+    for k in range(4):
+        j1 = k < 2
+        sign = 1.0 if k % 2 == 0 else -1.0
+        if j1:
+            dec = _one_joint_decel(s.m11, s.m12, s.h1, s.h2, tm1, tm2, sign)
+            dist = (P[P_QMAX1] - ms - s.q1) if sign > 0 else (s.q1 - P[P_QMIN1] - ms)
+        else:
+            dec = _one_joint_decel(s.m22, s.m12, s.h2, s.h1, tm2, tm1, sign)
+            dist = (P[P_QMAX2] - ms - s.q2) if sign > 0 else (s.q2 - P[P_QMIN2] - ms)
+        if dec > 0.0:
+            out[k] = math.sqrt(2.0 * CURVE_SHARE * dec * max(dist, 0.0))
+    return out[0], out[1], out[2], out[3]
+
+
+@njit(cache=True, inline="always")
+def _aim_margin(P):
+    """The margin [rad] the search's target keeps to each limit (:func:`target_velocity`)."""
+    ms = P[P_MHARD] + P[P_MSTOP]
+    if P[P_ROLLOUT] != 0.0:
+        # aim a little inside the margin a new action must clear, so that a joint resting
+        # at it is drawn back in rather than held on the boundary
+        ms = max(ms, P[P_MGRID] + 4.0 * P[P_MSLACK]) + 3.0 * P[P_NQ]
+    return ms
+
+
+@njit(cache=True)
+def beyond_curve(P, s, w1, w2):
+    """Whether the next velocity ``w`` [rad/s] passes :func:`braking_curve` for a joint."""
+    up1, dn1, up2, dn2 = braking_curve(P, s, _aim_margin(P))
+    return w1 > up1 or w1 < -dn1 or w2 > up2 or w2 < -dn2
+
+
 @njit(cache=True)
 def target_velocity(P, s, tn1, tn2, qn1, qn2):
     """The next Euler velocity [rad/s] the search aims at: the nominal torque's (or, with
@@ -428,13 +496,18 @@ def target_velocity(P, s, tn1, tn2, qn1, qn2):
         wt1 = 2.0 * (qn1 - s.q1) * idt - s.dq1
         wt2 = 2.0 * (qn2 - s.q2) * idt - s.dq2
     kap = 0.2 * idt
-    ms = P[P_MHARD] + P[P_MSTOP]
-    if P[P_ROLLOUT] != 0.0:
-        # aim a little inside the margin a new action must clear, so that a joint resting
-        # at it is drawn back in rather than held on the boundary
-        ms = max(ms, P[P_MGRID] + 4.0 * P[P_MSLACK]) + 3.0 * P[P_NQ]
+    ms = _aim_margin(P)
     wt1 = max(min(wt1, kap * (P[P_QMAX1] - ms - s.q1)), -kap * (s.q1 - P[P_QMIN1] - ms))
     wt2 = max(min(wt2, kap * (P[P_QMAX2] - ms - s.q2)), -kap * (s.q2 - P[P_QMIN2] - ms))
+    if P[P_ROLLOUT] != 0.0:
+        up1, dn1, up2, dn2 = braking_curve(P, s, ms)
+        # nor at v_max: a target there is refused at every step (the exact step ends a
+        # little off the Euler velocity), and the searches then alternate between two
+        # points of the certified set's edge, flipping the torque every step
+        vm1 = VMAX_AIM * P[P_VMAX1]
+        vm2 = VMAX_AIM * P[P_VMAX2]
+        wt1 = _clip(wt1, -min(dn1, vm1), min(up1, vm1))
+        wt2 = _clip(wt2, -min(dn2, vm2), min(up2, vm2))
     if P[P_ROBUST] != 0.0:
         # The worst-case step starts one speed error faster and ends a deviation bound
         # faster still, and must end within v_max less one more speed error (accept): a
@@ -557,6 +630,24 @@ def _foil_ray(P, s, ray):
 
 
 @njit(cache=True)
+def _nominal_passes(P, s, tn1, tn2, tc1, tc2, xj, bj, timing):
+    """Whether the nominal torque ``tn`` (clipped: ``tc``) is applied as it is (mode 0)."""
+    if P[P_ROLLOUT] == 0.0:
+        # the sampled foil: the paper's clipped nominal, wherever it is certified
+        return _accept_at(P, s, tc1, tc2, xj, bj, timing)
+    # A nominal torque beyond the limits is not passed clipped: clipping each joint alone
+    # changes the direction of the motion (the goal keeps it). Passed clipped, it drove a
+    # joint to its speed limit in mode 0 while mode 1 aimed the other way, and the torque
+    # flipped every 3-4 steps (sine-low: 69 flips/s, excess 2.3e-2 rad; aimed at the goal:
+    # 17 flips/s, 7.9e-3 rad). Nor one that runs a joint past its braking curve (the aim of
+    # target_velocity): certified, it can still corner the next step's plan.
+    if tc1 != tn1 or tc2 != tn2:
+        return False
+    w1, w2 = _velocity_of(P, s, tc1, tc2)
+    return not beyond_curve(P, s, w1, w2) and _accept_at(P, s, tc1, tc2, xj, bj, timing)
+
+
+@njit(cache=True)
 def guard_kernel(P, q1, q2, dq1, dq2, tn1, tn2, qn1, qn2, pu1, pu2, timing, chained=False):
     """One guard step. ``tn`` is the nominal torque [N·m] (unclipped), ``qn`` the reference
     position at ``t + δt`` [rad] (used by the paper's objective, eq 30), ``pu`` the torque
@@ -571,13 +662,7 @@ def guard_kernel(P, q1, q2, dq1, dq2, tn1, tn2, qn1, qn2, pu1, pu2, timing, chai
     xj, bj = jacobi_world(P, s, pu1, pu2, timing)
     tc1 = _clip(tn1, -P[P_TMAX1], P[P_TMAX1])
     tc2 = _clip(tn2, -P[P_TMAX2], P[P_TMAX2])
-    # A nominal torque beyond the limits is not passed clipped: clipping each joint alone
-    # changes the direction of the motion (the goal below keeps it). Passed clipped, it
-    # drove a joint to its speed limit in mode 0 while mode 1 aimed the other way, and the
-    # torque flipped every 3-4 steps (sine-low: 69 flips/s, excess 2.3e-2 rad; aimed at
-    # the goal: 17 flips/s, 7.9e-3 rad). The foil keeps the paper's clipped nominal.
-    saturated = tc1 != tn1 or tc2 != tn2
-    if (P[P_ROLLOUT] == 0.0 or not saturated) and _accept_at(P, s, tc1, tc2, xj, bj, timing):
+    if _nominal_passes(P, s, tn1, tn2, tc1, tc2, xj, bj, timing):
         w1, w2 = _velocity_of(P, s, tc1, tc2)
         return tc1, tc2, MODE_NOMINAL, 0, w1, w2
     wt1, wt2 = target_velocity(P, s, tn1, tn2, qn1, qn2)

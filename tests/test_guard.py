@@ -42,7 +42,9 @@ def test_paper_scenarios_1ms_safe_and_tracking(runs_1ms, name, excess):
 @pytest.mark.parametrize("name", sorted(LIMITS))
 def test_no_chattering_after_leaving_the_limit(runs_1ms, name):
     tr = runs_1ms[name]
-    assert tr.metrics().chatter < 20.0
+    # the goal is at most 5 flips/s on the paper scenarios; measured 3.6 (paper-high) and
+    # 1.6 (paper-low) since the search aims under the braking curve (5.6 and 1.6 before)
+    assert tr.metrics().chatter <= 5.0
     late = tr.t >= 1.6
     # torque sign flips every step would show as alternating signs: count them directly
     tau = tr.tau[late][:-1, 0]
@@ -373,3 +375,55 @@ def test_branch_and_bound_returns_only_certified_points_that_beat_its_bound(runs
                     assert best2 < beat and certify_box(P, s, c1, c1, c2, c2, cq, cv) == 1
                     improved += beat > best
     assert tried >= 20 and improved >= 1
+
+
+def test_the_braking_curve_deceleration_is_the_largest_one_joint_alone_realizes():
+    # braking_curve aims each joint under sqrt(2 D d), D from _one_joint_decel: the joint
+    # braking at D with the other's acceleration held at zero must be within both torque
+    # limits, and 1 % more must not be (else the curve is not the one-joint curve).
+    from guard.dynamics import bias, mass_matrix
+    from guard.search import _one_joint_decel
+    P = IntervalGuard(PAPER_ARM, PAPER_LOW, 1e-3).P
+    tm = np.array(PAPER_LOW.tau_max)
+    rng = np.random.default_rng(3)
+    checked = 0
+    for _ in range(400):
+        q = rng.uniform(-2.0, 2.0, 2)
+        v = rng.uniform(-3.0, 3.0, 2)
+        m11, m12, m22 = mass_matrix(P, q[1])
+        M = np.array([[m11, m12], [m12, m22]])
+        h = np.array(bias(P, q[0], q[1], v[0], v[1]))
+        for i in range(2):
+            j = 1 - i
+            for sign in (1.0, -1.0):
+                d = _one_joint_decel(M[i, i], M[i, j], h[i], h[j], tm[i], tm[j], sign)
+                a = np.zeros(2)
+                if d <= 0.0:
+                    # cannot brake alone: no curve; then no deceleration at all is realizable
+                    a[i] = -sign * 1e-3
+                    assert np.any(np.abs(M @ a + h) > tm * (1 + 1e-9)) or d > -1e-9
+                    continue
+                a[i] = -sign * d
+                assert np.all(np.abs(M @ a + h) <= tm * (1 + 1e-9))
+                a[i] = -sign * d * 1.01
+                assert np.any(np.abs(M @ a + h) > tm)
+                checked += 1
+    assert checked > 1000
+
+
+def test_a_coupled_stop_does_not_sacrifice_the_other_joint():
+    # random-2, 1 ms: joint 1 stops at its lower limit while joint 2 moves at 1.08 rad/s.
+    # Aimed without the braking curve, the guard ran nominal until only torques braking
+    # joint 2 by ~190 rad/s² were certified: joint 2 fell 2.5e-2 rad behind, excess 1.96e-4
+    # rad (5.7x the QP's 3.45e-5). Measured with the curve: 3.8e-5 rad.
+    from bench.scenarios import load_scenarios
+    sc = next(s for s in load_scenarios()["random-2"] if s.dt == 1e-3)
+    ref = sc.reference
+    g = IntervalGuard(sc.model, sc.limits, sc.dt)
+    tr = simulate(g, Plant(sc.arm, sc.limits, sc.q0, sc.dq0), ref, sc.dt, sc.t_end)
+    m = tr.metrics()
+    assert m.max_violation_rad == 0.0 and m.fallbacks == 0
+    assert m.excess_rms_rad <= 1e-4
+    # joint 2 is never more than 5 mrad off its reference while joint 1 is held at the limit
+    err2 = np.abs(tr.q[:, 1] - tr.q_ref[:, 1])
+    assert err2.max() < 5e-3

@@ -239,10 +239,11 @@ def _violator(name):
     return load_scenarios(path)[name][0]
 
 
-@pytest.mark.xfail(strict=True, reason="open soundness gap (docs/design.md §11): ±10 % on this "
-                   "arm admits no tube, and the worst-case rollout it falls back on violates "
-                   "here; strict, so that a fix shows up here and the record is updated")
-@pytest.mark.parametrize("name", ["random-201-23", "random-201-10"])
+@pytest.mark.xfail(strict=True, reason="open soundness gap (docs/design.md §11): the declared box "
+                   "admits no tube on this arm, and the worst-case rollout it falls back on "
+                   "violates here; strict, so that a change shows up here and the record is "
+                   "updated")
+@pytest.mark.parametrize("name", ["random-201-23", "random-201-15", "random-206-6"])
 def test_known_robust_violations_are_still_open(name):
     from bench.runner import run
     assert run(_violator(name), "interval").metrics.max_violation_rad == 0.0
