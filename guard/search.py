@@ -407,8 +407,9 @@ def initial_box(P, s, cq, cv):
 #: Fraction of ``v_max`` the search aims at most.
 VMAX_AIM = 0.999
 
-#: Fraction of the one-joint deceleration :func:`braking_curve` aims with: the posture,
-#: the Coriolis torque and the other joint's needs change during a stop.
+#: Fraction of the one-joint deceleration :func:`braking_curve` aims with. The whole of it:
+#: 0.5 and 0.8 began the stops too early (paper-low's excess 8x, paper-high's +15 %), and
+#: the posture and Coriolis changes during a stop are the certificate's business.
 CURVE_SHARE = 1.0
 
 
