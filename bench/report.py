@@ -460,8 +460,9 @@ def _safety_sentence(e: dict) -> str:
     return (f"`{e['label']}`: {e['tried']} scenarios ({e['t_end_s']:g} s each) in "
             f"{e['wall_s']:.0f} s, {e['violations']} violations, {e['fallback_steps']} "
             f"fallback steps, smallest clearance {e['min_clearance_rad']:.2e} rad "
-            f"(worst: {e['worst']['description']}, δt = {e['worst']['dt'] * 1e3:g} ms); "
-            f"worst scenarios in `{Path(e['scenarios_file']).name}`.")
+            f"(worst: {e['worst']['description']}, δt = {e['worst']['dt'] * 1e3:g} ms)"
+            + (f"; worst scenarios in `{Path(e['scenarios_file']).name}`."
+               if e.get("scenarios_file") else "."))
 
 
 def _violation_note(rows) -> str:

@@ -257,6 +257,9 @@ def test_report_page_renders_in_headless_chromium(small_results, tmp_path):
     if exe is None:
         pytest.skip("no Chromium here (apt-get install chromium); page render not checked")
     d, _, _ = small_results
+    if not (d / "out" / "index.html").exists():
+        # run alone (pytest -k), the page is not yet there
+        build_report(d / "out", valid_zone=False)
     png = tmp_path / "page.png"
     r = subprocess.run([exe, "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
                         "--no-first-run", "--disable-background-networking", "--disable-component-update",
@@ -297,3 +300,21 @@ def test_interventions_are_counted_alike_for_every_method():
     assert interventions(tau, nom, tm) == 1          # saturation of the nominal is not one
     n = run(sc, "none").trace
     assert n.metrics().interventions == 0 and np.all(np.isfinite(n.decide_us))
+
+
+def test_every_recorded_sweep_and_attack_renders_in_the_report():
+    # armguard report reads reports/safety.json as committed; an entry written by hand
+    # without its scenario file once made the report (and so armguard demo) fail
+    import json
+    from pathlib import Path
+
+    from bench.report import _safety_line
+    path = Path(__file__).resolve().parent.parent / "reports" / "safety.json"
+    entries = json.loads(path.read_text())
+    assert entries
+    for e in entries:
+        line = _safety_line(e)
+        assert e["label"] in line and str(e["violations"]) in line
+    e = dict(next(x for x in entries if x["kind"] == "attack"))
+    e.pop("scenarios_file", None)
+    assert "worst scenarios in" not in _safety_line(e)
