@@ -408,7 +408,7 @@ def initial_box(P, s, cq, cv):
 VMAX_AIM = 0.999
 
 #: Fraction of the one-joint deceleration :func:`braking_curve` aims with. The whole of it:
-#: 0.5 and 0.8 began the stops too early (paper-low's excess 8x, paper-high's +15 %), and
+#: 0.5 and 0.8 began the stops too early (paper-low's excess 8x, paper-high's +17 %), and
 #: the posture and Coriolis changes during a stop are the certificate's business.
 CURVE_SHARE = 1.0
 
