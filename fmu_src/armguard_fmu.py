@@ -8,7 +8,7 @@ from fmu_common import ArmguardSlave, arm_and_limits, declare_arm, guard_params,
 
 numba_cache_dir()
 
-from guard.guard import UNPROVEN  # noqa: E402
+from guard.guard import CERTIFICATES, UNPROVEN  # noqa: E402
 
 _INPUTS = (("q1", "rad", "measured angle of joint 1"), ("q2", "rad", "measured angle of joint 2"),
            ("dq1", "rad/s", "measured speed of joint 1"), ("dq2", "rad/s", "measured speed of joint 2"),
@@ -45,6 +45,11 @@ class ArmGuard(ArmguardSlave):
         self.declare("real", "tau2", 0.0, "N.m", "torque to hold on joint 2 over the next step", "output")
         self.declare("int", "mode", 0, None, "0 nominal passed, 1 rescheduled, 2 fallback, 3 bad input, 4 recovering", "output")
         self.declare("int", "boxes", 0, None, "boxes and points certified this step", "output")
+        self.declare("int", "certificate", -1, None,
+                     "what the certificates rest on: 0 the exact model (proven), 1 a tube over "
+                     "the declared uncertainty (proven), 2 the worst-case rollout (declared "
+                     "uncertainty too large for a tube: not proven), -1 not initialized",
+                     "output")
         self._guard = None
         self._built = {}   # step size [s] -> guard built for it (a host may alternate)
         self._last_mode = 0
@@ -65,6 +70,7 @@ class ArmGuard(ArmguardSlave):
             self._guard = self._build(self.dt)
             self._guard.warmup()
             self._built = {self._guard.dt: self._guard}
+            self.certificate = CERTIFICATES.index(self._guard.certificate)
             if self._guard.certificate == "worst-case rollout":
                 self.warn(UNPROVEN)
         except Exception as e:  # noqa: BLE001
@@ -97,6 +103,7 @@ class ArmGuard(ArmguardSlave):
         if g.certificate == "worst-case rollout" and self._guard.certificate != g.certificate:
             self.warn(UNPROVEN)
         self._guard = g
+        self.certificate = CERTIFICATES.index(g.certificate)
 
     def do_step(self, current_time, step_size):
         try:

@@ -22,7 +22,12 @@ UNPROVEN = ("the declared uncertainty admits no tube at this dt (guard.tube): th
             "the worst-case rollout, whose safety is not proven and which has violated limits "
             "on randomized scenarios; declare a smaller box or noise, or a shorter dt")
 
-__all__ = ["Mode", "State", "Reference", "Command", "IntervalGuard", "default_margins",
+#: What a certificate can rest on, in the order of the FMU's ``certificate`` output
+#: (:attr:`IntervalGuard.certificate`): proven on the exact model, proven over the declared
+#: uncertainty, not proven.
+CERTIFICATES = ("exact", "tube", "worst-case rollout")
+
+__all__ = ["CERTIFICATES", "Mode", "State", "Reference", "Command", "IntervalGuard", "default_margins",
            "max_acceleration", "validate_inputs", "classify_inputs", "safe_torque", "fill_reference"]
 
 

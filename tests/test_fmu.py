@@ -217,6 +217,23 @@ def _guard(fmu_dir, name="g", log=None, **pars):
     return g
 
 
+@pytest.mark.parametrize("pars,code", [
+    ({}, 0), ({"noise_q": 1e-4, "noise_dq": 1e-3}, 1),
+    ({"param_uncertainty": 0.2, "noise_q": 1e-4, "noise_dq": 1e-3}, 2)])
+def test_the_certificate_output_says_what_the_guarantee_rests_on(fmu_dir, pars, code):
+    # a host can see, not only read in a log, that a declared box is too large for a proof
+    log = []
+    g = _guard(fmu_dir, log=log, **pars)
+    try:
+        assert g.get("certificate")[0] == code
+        warned = any(st == 1 and "not proven" in msg for st, _, msg in log)
+        assert warned == (code == 2), log
+        g.fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=1e-3)
+        assert g.get("certificate")[0] == code
+    finally:
+        g.free()
+
+
 @pytest.mark.parametrize("inputs,why,mode", [
     ({"q1": math.nan}, "non-finite", 3), ({"dq2": math.inf}, "non-finite", 3),
     ({"q2": -math.inf}, "non-finite", 3), ({"q1_ref": math.nan}, "non-finite", 3),
