@@ -425,6 +425,14 @@ def _one_joint_decel(mii, mij, hi, hj, ti, tj, sign):
     return d
 
 
+@njit(cache=True, inline="always")
+def _curve(dec, dist):
+    """``√(2 D d)`` [rad/s] for deceleration ``dec`` (``inf`` if the joint cannot brake)."""
+    if dec > 0.0:
+        return math.sqrt(2.0 * CURVE_SHARE * dec * max(dist, 0.0))
+    return np.inf
+
+
 @njit(cache=True)
 def braking_curve(P, s, ms):
     """Speeds [rad/s] up to which each joint may move toward each of its limits (``(up1,
@@ -440,19 +448,16 @@ def braking_curve(P, s, ms):
     """
     tm1 = P[P_TMAX1]
     tm2 = P[P_TMAX2]
-    out = [np.inf, np.inf, np.inf, np.inf]
-    for k in range(4):
-        j1 = k < 2
-        sign = 1.0 if k % 2 == 0 else -1.0
-        if j1:
-            dec = _one_joint_decel(s.m11, s.m12, s.h1, s.h2, tm1, tm2, sign)
-            dist = (P[P_QMAX1] - ms - s.q1) if sign > 0 else (s.q1 - P[P_QMIN1] - ms)
-        else:
-            dec = _one_joint_decel(s.m22, s.m12, s.h2, s.h1, tm2, tm1, sign)
-            dist = (P[P_QMAX2] - ms - s.q2) if sign > 0 else (s.q2 - P[P_QMIN2] - ms)
-        if dec > 0.0:
-            out[k] = math.sqrt(2.0 * CURVE_SHARE * dec * max(dist, 0.0))
-    return out[0], out[1], out[2], out[3]
+    # four scalars, no list: numba would allocate one on the heap at every step
+    up1 = _curve(_one_joint_decel(s.m11, s.m12, s.h1, s.h2, tm1, tm2, 1.0),
+                 P[P_QMAX1] - ms - s.q1)
+    dn1 = _curve(_one_joint_decel(s.m11, s.m12, s.h1, s.h2, tm1, tm2, -1.0),
+                 s.q1 - P[P_QMIN1] - ms)
+    up2 = _curve(_one_joint_decel(s.m22, s.m12, s.h2, s.h1, tm2, tm1, 1.0),
+                 P[P_QMAX2] - ms - s.q2)
+    dn2 = _curve(_one_joint_decel(s.m22, s.m12, s.h2, s.h1, tm2, tm1, -1.0),
+                 s.q2 - P[P_QMIN2] - ms)
+    return up1, dn1, up2, dn2
 
 
 @njit(cache=True, inline="always")
