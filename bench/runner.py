@@ -19,11 +19,14 @@ class RunResult:
     via: str
     trace: Trace
     metrics: Metrics
+    #: what the method's certificates rested on (``IntervalGuard.certificate``; "" for
+    #: methods without one, and through the FMUs)
+    certificate: str = ""
 
     def record(self) -> dict:
         """A flat record for results.json/csv (docs/design.md §8 names plus keys)."""
         return {"scenario": self.scenario.name, "guard": self.method, "dt": self.scenario.dt,
-                "via": self.via, **self.metrics.as_dict()}
+                "via": self.via, **self.metrics.as_dict(), "certificate": self.certificate}
 
 
 def method_options(scenario: Scenario, method: str, options: dict | None) -> dict:
@@ -53,4 +56,5 @@ def run(scenario: Scenario, method: str, via: str = "python", options: dict | No
     trace = simulate(ctrl, plant, scenario.reference, scenario.dt, scenario.t_end,
                      noise_std=scenario.noise_std, seed=scenario.seed,
                      delay_steps=1 if scenario.master == "jacobi" else 0, noise=scenario.noise)
-    return RunResult(scenario, method, via, trace, trace.metrics())
+    return RunResult(scenario, method, via, trace, trace.metrics(),
+                     getattr(ctrl, "certificate", ""))

@@ -31,7 +31,9 @@ def summarize(folder: Path, label: str, wall_s: float | None = None) -> dict:
     masters = sorted({lib[r["scenario"]][0].master for r in recs})
     by_cert = {}
     for r in recs:
-        d = by_cert.setdefault(_certificate(lib[r["scenario"]][0]),
+        # recorded by the run; a folder written before it was: the guard rebuilt (~5 s each)
+        cert = r.get("certificate") or _certificate(lib[r["scenario"]][0])
+        d = by_cert.setdefault(cert,
                                {"n": 0, "violations": 0, "fallback_steps": 0})
         d["n"] += 1
         d["violations"] += r["max_violation_rad"] > 0

@@ -173,6 +173,10 @@ def test_bench_writes_records_with_the_contract_names(small_results):
     by = {(r["scenario"], r["guard"], r["dt"]): r for r in data if not r["variant"]}
     assert by[("lower", "interval", 0.001)]["max_violation_rad"] == 0.0
     assert by[("lower", "none", 0.001)]["max_violation_rad"] > 0.0
+    # what the certificates rested on is recorded, so a sweep's summary need not rebuild
+    # every guard to say it (benchmarks/safety.py)
+    assert by[("lower", "interval", 0.001)]["certificate"] == "exact"
+    assert by[("lower", "none", 0.001)]["certificate"] == ""
 
 
 def test_report_builds_from_a_small_results_file(small_results):
