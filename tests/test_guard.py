@@ -424,6 +424,6 @@ def test_a_coupled_stop_does_not_sacrifice_the_other_joint():
     m = tr.metrics()
     assert m.max_violation_rad == 0.0 and m.fallbacks == 0
     assert m.excess_rms_rad <= 1e-4
-    # joint 2 is never more than 5 mrad off its reference while joint 1 is held at the limit
+    # joint 2 is never more than 5 mrad off its reference (it fell 2.5e-2 rad behind before)
     err2 = np.abs(tr.q[:, 1] - tr.q_ref[:, 1])
     assert err2.max() < 5e-3
