@@ -32,7 +32,7 @@ from .robust import (DEVIATION_PAD, ETA, buffer_push, drift_speed, model_deviati
                      rest_deviation, target_noise, worst_push, worst_step)
 
 __all__ = ["pick_accel", "limit_weights", "backup_accel", "backup_torque", "holds", "settled",
-           "rollout", "recovery_torque", "recovery_margin", "recovered",
+           "rollout", "recovery_torque", "recovery_torque_aimed", "recovery_margin", "recovered",
            "step_inside", "emergency_torque", "plan_excursion", "fallback_torque"]
 
 
@@ -443,23 +443,36 @@ def fallback_torque(P, q1, q2, v1, v2):
 
 @njit(cache=True)
 def recovery_torque(P, q1, q2, v1, v2):
+    """Mode 4 with every joint inside braking: :func:`recovery_torque_aimed` at β's
+    targets."""
+    return recovery_torque_aimed(P, q1, q2, v1, v2, np.nan, np.nan)
+
+
+@njit(cache=True)
+def recovery_torque_aimed(P, q1, q2, v1, v2, aim1, aim2):
     """Mode 4 (docs/design.md §11): bring a joint measured beyond a limit back inside.
 
     A joint outside is driven by the computed-torque law (gains ``kp``, ``kv``) toward the
     nearest point a stopping target inside (its buffer, the stop margin and the noise
-    bound); a joint inside brakes (β's target). A state inside the limits but too fast is
-    β's own braking. The torque is the realizable acceleration
-    nearest that wish, weighted against pushing any joint toward the limit it moves to
-    (:func:`pick_accel`): within the torque limits by construction.
+    bound), and while it still moves outward it brakes at least at β's target. A joint
+    inside wants ``aim_i`` [rad/s²] (the guard passes its search's aim,
+    :func:`guard.search.recovery_step`), or β's braking target where ``aim_i`` is NaN. A
+    state inside the limits but too fast is β's own braking. The torque is the realizable
+    acceleration nearest that wish, weighted against pushing any joint toward the limit it
+    moves to (:func:`pick_accel`): within the torque limits by construction.
     """
     if recovered(P, q1, q2):
         # only too fast: β brakes as hard as the coupled limits allow
         return backup_torque(P, q1, q2, v1, v2)
     tgt = _braking_target(P, q1, q2, v1, v2)
-    want = [0.0, 0.0]
+    m11, m12, m22 = mass_matrix(P, q2)
+    s1, s2 = accel_scales(m11, m12, m22, P[P_TMAX1], P[P_TMAX2])
+    want = [aim1, aim2]
     for i in range(2):
         q = q1 if i == 0 else q2
         v = v1 if i == 0 else v2
+        if math.isnan(want[i]):
+            want[i] = tgt[i]
         # aim twice as deep as recovery ends (:func:`recovery_margin`), so that the
         # critically damped approach crosses that line at a finite time
         r_in = 2.0 * recovery_margin(P, i)
@@ -467,13 +480,19 @@ def recovery_torque(P, q1, q2, v1, v2):
         hi = P[P_QMAX[i]] - r_in
         if lo > hi:
             lo = hi = 0.5 * (P[P_QMIN[i]] + P[P_QMAX[i]])
-        if lo - r_in / 2.0 <= q <= hi + r_in / 2.0:
-            want[i] = tgt[i]
-        else:
+        if not lo - r_in / 2.0 <= q <= hi + r_in / 2.0:
             qt = min(max(q, lo), hi)
             want[i] = P[P_KP] * (qt - q) - P[P_KV] * v
-    m11, m12, m22 = mass_matrix(P, q2)
-    s1, s2 = accel_scales(m11, m12, m22, P[P_TMAX1], P[P_TMAX2])
+            # Moving on outward faster than the joint stops within the recovery band, the
+            # gains alone brake weakly (kv v: 8 rad/s² at 0.2 rad/s on the paper arm,
+            # against β's 50): the arm went 5.5 mm past a limit so. Slower, β's stiff
+            # target would only echo the speed's noise (54 torque flips/s on paper-high
+            # with σ = 1e-4 undeclared, against 22).
+            fast = v * v > 2.0 * (s1 if i == 0 else s2) * r_in
+            if fast and q > hi and v > 0.0:
+                want[i] = min(want[i], tgt[i])
+            elif fast and q < lo and v < 0.0:
+                want[i] = max(want[i], tgt[i])
     wlo, whi = limit_weights(P, q1, q2, v1, v2, s1, s2)
     w = (want[0], want[1])
     a1, a2 = _realizable(P, q1, q2, v1, v2, w, w, wlo, whi, (0.0, 0.0))

@@ -15,7 +15,8 @@ from .dynamics import coarse_error, forward, posture_grid, zoh_step
 from .params import ArmParams, GuardParams, Limits
 from .backup import backup_torque, recovered, recovery_torque
 from .robust import fill_robust, model_deviation
-from .search import MODE_FALLBACK, checked_step, computed_torque, fill_ref, guard_step, inputs_ok
+from .search import (MODE_FALLBACK, checked_step, computed_torque, fill_ref, guard_step,
+                     inputs_ok, recovery_step)
 
 #: Said when the declared uncertainty admits no tube (docs/design.md §11).
 UNPROVEN = ("the declared uncertainty admits no tube at this dt (guard.tube): the guard runs on "
@@ -360,6 +361,8 @@ class IntervalGuard:
         backup_torque(P, q[0], q[1], 0.0, 0.0)
         recovered(P, q[0], q[1])
         recovery_torque(P, q[0], q[1], 0.0, 0.0)
+        recovery_step(P, q[0], q[1], 0.0, 0.0, r, 0.0, 0.0, False)
+        recovery_step(P, q[0], q[1], 0.0, 0.0, r, 0.0, 0.0, True)
         zoh_step(P, q[0], q[1], 0.0, 0.0, 0.0, 0.0, self.dt, int(P[L.P_NSUB]))
         a = forward(P, q[0], q[1], 0.0, 0.0, 0.0, 0.0)
         model_deviation(P, q[0], q[1], 0.0, 0.0, *a)
@@ -445,7 +448,7 @@ class IntervalGuard:
         if kind == "recover":
             self._chained = False
             t0 = time.perf_counter_ns()
-            t1, t2 = recovery_torque(self.P, q1, q2, v1, v2)
+            t1, t2 = recovery_step(self.P, q1, q2, v1, v2, r, float(tn1), float(tn2), use_tn)
             decide = (time.perf_counter_ns() - t0) * 1e-3
             self._remember(q1, q2, v1, v2, t1, t2)
             if self._pending:

@@ -31,6 +31,7 @@ import numpy as np
 from numba import njit
 
 from .backup import (accel_scales, backup_torque, fallback_torque, limit_weights, pick_accel,
+                     recovery_margin, recovery_torque_aimed,
                      rollout, step_inside)
 from .certificate import certify_state
 from .dynamics import bias, inverse, mass_matrix, solve2, zoh_step
@@ -40,7 +41,7 @@ from .robust import DEVIATION_PAD, model_deviation, noise_shift, strict_shift, w
 from .layout import (P_BUDGET, P_DT, P_EPS, P_KP, P_KV, P_LSITER, P_MGRID, P_MHARD, P_MSLACK,
                      P_NDQ, P_ROBUST, P_TOK,
                      P_MSTOP, P_NQ, P_NSUB, P_OBJ, P_QMAX, P_QMAX1, P_QMAX2, P_QMIN, P_QMIN1, P_QMIN2,
-                     P_REFINE, P_ROLLOUT, P_TMAX, P_TMAX1, P_TMAX2, P_VMAX1, P_VMAX2,
+                     P_REFINE, P_ROLLOUT, P_TMAX, P_TMAX1, P_TMAX2, P_VMAX1, P_VMAX2, P_VREST,
                      R_DDQ1, R_DDQ2, R_DQ1, R_DQ2, R_Q1, R_Q2, R_QN1, R_QN2, R_SIZE)
 
 #: A new action's tube plan starts this many noise bounds wider (:func:`guard.tube.tube_accept`).
@@ -411,6 +412,9 @@ VMAX_AIM = 0.999
 #: 0.5 and 0.8 began the stops too early (paper-low's excess 8x, paper-high's +17 %), and
 #: the posture and Coriolis changes during a stop are the certificate's business.
 CURVE_SHARE = 1.0
+#: Speed factor of the braking curve a joint inside aims under while the other recovers
+#: (mode 4, :func:`recovery_step`): √(1/2), half the deceleration.
+RECOVERY_CURVE = math.sqrt(0.5)
 
 
 @njit(cache=True, inline="always")
@@ -910,6 +914,50 @@ def guard_step(P, q1, q2, dq1, dq2, r, tn1, tn2, use_tn, shift, pu1, pu2, timing
     if mode == MODE_NOMINAL:
         return t1, t2, mode, boxes, tn1, tn2
     return t1, t2, mode, boxes, t1, t2
+
+
+@njit(cache=True)
+def recovery_step(P, q1, q2, dq1, dq2, r, tn1, tn2, use_tn):
+    """Mode 4's torque (:func:`guard.backup.recovery_torque_aimed`): a joint beyond its limit
+    is brought back, a joint inside aims where the search would (:func:`target_velocity`
+    of the nominal torque at the clamped measurement, reached in one step). Braking the
+    inside joint instead froze it wherever noise the guard was not told of read the other
+    joint beyond its limit: on paper-high with σ = 1e-4 rad, 38 % of the steps were mode 4,
+    joint 1 stood 2.7e-2 rad short of its target, and the torque flipped at 37 /s between
+    the two modes (docs/design.md §11)."""
+    mh = P[P_MHARD]
+    c1 = _clip(q1, P[P_QMIN1] + mh, P[P_QMAX1] - mh)
+    c2 = _clip(q2, P[P_QMIN2] + mh, P[P_QMAX2] - mh)
+    w1 = _clip(dq1, -P[P_VMAX1], P[P_VMAX1])
+    w2 = _clip(dq2, -P[P_VMAX2], P[P_VMAX2])
+    if not use_tn:
+        tn1, tn2 = computed_torque(P, c1, c2, w1, w2, r[R_Q1], r[R_Q2], r[R_DQ1], r[R_DQ2],
+                                   r[R_DDQ1], r[R_DDQ2])
+    s = step_context(P, c1, c2, w1, w2)
+    wt1, wt2 = target_velocity(P, s, tn1, tn2, r[R_QN1], r[R_QN2])
+    # A joint inside aims under its one-joint braking curve. One already faster than that
+    # toward a limit can stop only with the other joint's help, which β's plan (the one
+    # the last certified step covered) gives and a recovering joint does not: β then. On
+    # paper-high with σ = 1e-4 rad undeclared, joint 1 entering recovery at 0.87 rad/s
+    # 13.5 mm from its limit went 2 mm past it braking alone.
+    up1, dn1, up2, dn2 = braking_curve(P, s, _aim_margin(P))
+    in1 = P[P_QMIN1] < q1 < P[P_QMAX1]
+    in2 = P[P_QMIN2] < q2 < P[P_QMAX2]
+    vr = P[P_VREST]   # a joint at rest on its margin is not "too fast"
+    if (in1 and not -dn1 - vr <= w1 <= up1 + vr) or (in2 and not -dn2 - vr <= w2 <= up2 + vr):
+        return backup_torque(P, c1, c2, w1, w2)
+    # It aims under half the deceleration (the whole of it, whose posture and Coriolis
+    # changes are no certificate's business here, left joint 1 there 2 mm past its limit),
+    # and stops where recovery ends: aimed at the search's margin, the joints of paper-high
+    # followed the reference to their limits in mode 4 and never came back to certified
+    # operation.
+    k = RECOVERY_CURVE
+    ms = 2.0 * max(recovery_margin(P, 0), recovery_margin(P, 1))
+    up1, dn1, up2, dn2 = braking_curve(P, s, ms)
+    idt = 1.0 / P[P_DT]
+    return recovery_torque_aimed(P, q1, q2, dq1, dq2,
+                                 (_clip(wt1, -k * dn1, k * up1) - w1) * idt,
+                                 (_clip(wt2, -k * dn2, k * up2) - w2) * idt)
 
 
 @njit(cache=True)
