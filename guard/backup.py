@@ -468,6 +468,8 @@ def recovery_torque_aimed(P, q1, q2, v1, v2, aim1, aim2):
     m11, m12, m22 = mass_matrix(P, q2)
     s1, s2 = accel_scales(m11, m12, m22, P[P_TMAX1], P[P_TMAX2])
     want = [aim1, aim2]
+    # a joint being brought back comes first: its weights ×1000 over a joint inside's
+    lift = [1.0, 1.0]
     for i in range(2):
         q = q1 if i == 0 else q2
         v = v1 if i == 0 else v2
@@ -493,9 +495,11 @@ def recovery_torque_aimed(P, q1, q2, v1, v2, aim1, aim2):
                 want[i] = min(want[i], tgt[i])
             elif fast and q < lo and v < 0.0:
                 want[i] = max(want[i], tgt[i])
+            lift[i] = 1e3
     wlo, whi = limit_weights(P, q1, q2, v1, v2, s1, s2)
     w = (want[0], want[1])
-    a1, a2 = _realizable(P, q1, q2, v1, v2, w, w, wlo, whi, (0.0, 0.0))
+    a1, a2 = _realizable(P, q1, q2, v1, v2, w, w, (wlo[0] * lift[0], wlo[1] * lift[1]),
+                         (whi[0] * lift[0], whi[1] * lift[1]), (0.0, 0.0))
     return _torque_of(P, q1, q2, v1, v2, a1, a2)
 
 

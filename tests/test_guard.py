@@ -427,3 +427,55 @@ def test_a_coupled_stop_does_not_sacrifice_the_other_joint():
     # joint 2 is never more than 5 mrad off its reference (it fell 2.5e-2 rad behind before)
     err2 = np.abs(tr.q[:, 1] - tr.q_ref[:, 1])
     assert err2.max() < 5e-3
+
+
+def _accel(g, q, dq, tau):
+    from guard.dynamics import forward
+    return np.array(forward(g.P, q[0], q[1], dq[0], dq[1], tau[0], tau[1]))
+
+
+def test_recovery_moves_the_joint_inside_and_brakes_one_past_its_curve():
+    """Mode 4 (docs/design.md §11): joint 2 measured just beyond its limit is brought back
+    while joint 1, far inside and at rest, moves toward its reference (it used to be braked
+    to rest); joint 1 already too fast to stop alone gets β's coordinated braking; joint 2
+    moving out fast brakes at least at β's target (the gains alone: 8 rad/s² at 0.2 rad/s)."""
+    from guard import layout as L
+    from guard.backup import backup_torque
+    lim = PAPER_HIGH
+    g = IntervalGuard(PAPER_ARM, lim, 1e-3)
+    up = Reference(np.array(lim.q_max) + 1.0, np.zeros(2), np.zeros(2))
+    q = np.array([0.0, lim.q_max[1] + 2e-4])
+    c = g.step(State(q, np.zeros(2)), up)
+    a = _accel(g, q, np.zeros(2), c.tau)
+    assert c.mode == Mode.RECOVERING and a[0] > 1.0 and a[1] < 0.0, a
+    # joint 1 at 2 rad/s 5 mm from its limit: no joint stops alone from there
+    g.reset()
+    q = np.array([lim.q_max[0] - 5e-3, lim.q_max[1] + 2e-4])
+    dq = np.array([2.0, 0.0])
+    c = g.step(State(q, dq), up)
+    assert c.mode == Mode.RECOVERING
+    assert np.allclose(c.tau, backup_torque(g.P, q[0], lim.q_max[1] - g.P[L.P_MHARD], *dq))
+    g.reset()
+    q = np.array([0.0, lim.q_max[1] + 2e-4])
+    dq = np.array([0.0, 0.2])
+    c = g.step(State(q, dq), up)
+    a = _accel(g, q, dq, c.tau)
+    # β's target −c v/δt = −50 rad/s², or as near as the torque limits allow
+    hardest = min(_accel(g, q, dq, (s1 * lim.tau_max[0], s2 * lim.tau_max[1]))[1]
+                  for s1 in (-1, 1) for s2 in (-1, 1))
+    assert c.mode == Mode.RECOVERING and a[1] <= max(-50.0, hardest) * (1 - 1e-9), (a, hardest)
+
+
+def test_undeclared_noise_recovery_keeps_tracking_without_chatter():
+    """paper-high with Gaussian noise σ = 1e-4 rad the guard is not told of (the library's
+    ``noise`` scenario): the arm hugs the limits and is read beyond them 38 % of the time.
+    Braking the joint inside during recovery froze joint 1 2.7e-2 rad short of its target
+    (excess 7.6e-3 rad) and flipped the torque at 37 /s between modes 1 and 4; measured
+    now: excess -1.3e-4 rad, 27 flips/s, violation 9.2e-4 rad (it was 1.2e-3: a violation
+    is expected here, the noise is not declared)."""
+    from bench.runner import run as bench_run
+    from bench.scenarios import get_scenario
+    m = bench_run(get_scenario("noise", 1e-3), "interval").trace.metrics()
+    assert m.excess_rms_rad <= 1e-3
+    assert m.chatter <= 30.0
+    assert m.max_violation_rad <= 1.2e-3
