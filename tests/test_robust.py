@@ -161,7 +161,7 @@ def test_recovery_brings_the_arm_back_and_certified(beyond, speed):
     """Started beyond joint 1's upper limit (at rest, or moving further out at 1 rad/s), the
     guard answers mode 4 with torques within the limits, the arm is back inside within
     1 s and certified (mode 0 or 1) from then on, except for braking fallbacks (measured on
-    the paper arm: certified again after 0.56–0.68 s, the deeper and faster starts last)."""
+    the paper arm: certified again after 0.32–0.68 s, the deeper and faster starts last)."""
     lim = PAPER_HIGH
     dt = 1e-3
     q0 = (lim.q_max[0] + beyond, 0.5)
@@ -170,6 +170,8 @@ def test_recovery_brings_the_arm_back_and_certified(beyond, speed):
     tr = simulate(g, Plant(PAPER_ARM, lim, q0, (speed, 0.0)), ref, dt, 1.5)
     assert tr.mode[0] == Mode.RECOVERING
     assert np.all(np.abs(tr.tau[:-1]) <= np.array(lim.tau_max) + 1e-12)
+    # moving out it brakes at β's target: 7–8 mm further (the gains alone: 42 mm)
+    assert tr.q[:, 0].max() - q0[0] <= 2e-2
     inside = np.where(tr.q[:, 0] <= lim.q_max[0])[0]
     assert inside.size and tr.t[inside[0]] < 1.0
     back = inside[0]
