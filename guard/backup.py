@@ -23,7 +23,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .dynamics import bias, coarse_step, mass_matrix
+from .dynamics import bias, coarse_step_from, mass_matrix, solve2
 from .layout import (P_AMAX, P_B, P_BUF, P_CBRAKE, P_DG1, P_DG2, P_DT, P_G1, P_G2, P_HSTEPS,
                      P_KP, P_KV, P_MGRID, P_MSTOP, P_NCOARSE, P_NDQ, P_NQ, P_NSUB, P_QMAX,
                      P_QMAX1, P_QMAX2, P_QMIN, P_QMIN1, P_QMIN2, P_ROBUST, P_TMAX1, P_TMAX2,
@@ -152,6 +152,14 @@ def backup_accel(P, q1, q2, v1, v2):
     realizable one nearest ``B``, weighted ×1000 against pushing a joint toward a limit
     (:func:`pick_accel`, :func:`limit_weights`).
     """
+    return _backup_accel_mh(P, q1, q2, v1, v2)[:2]
+
+
+@njit(cache=True, inline="always")
+def _backup_accel_mh(P, q1, q2, v1, v2):
+    """:func:`backup_accel` and the inertia and bias it evaluated at the state: ``(a1, a2,
+    m11, m12, m22, h1, h2)``, which the rollout's step reuses (each costs a cosine or
+    three)."""
     tgt = _braking_target(P, q1, q2, v1, v2)
     blo = (min(tgt[0], 0.0), min(tgt[1], 0.0))
     bhi = (max(tgt[0], 0.0), max(tgt[1], 0.0))
@@ -165,7 +173,7 @@ def backup_accel(P, q1, q2, v1, v2):
     h1, h2 = bias(P, q1, q2, v1, v2)
     if (abs(m11 * c1 + m12 * c2 + h1) <= P[P_TMAX1] * (1.0 + 1e-12)
             and abs(m12 * c1 + m22 * c2 + h2) <= P[P_TMAX2] * (1.0 + 1e-12)):
-        return c1, c2
+        return c1, c2, m11, m12, m22, h1, h2
     s1, s2 = accel_scales(m11, m12, m22, P[P_TMAX1], P[P_TMAX2])
     wlo, whi = limit_weights(P, q1, q2, v1, v2, s1, s2)
     # Where the coupled limits cannot brake both joints fully, the joint whose stop needs
@@ -174,7 +182,9 @@ def backup_accel(P, q1, q2, v1, v2):
     # every plan from a state with the far joint moving fail, so the guard stopped that
     # joint first (docs/design.md §4.1, §10).
     u1, u2 = _urgency(P, q1, q2, v1, v2, s1, s2)
-    return _realizable(P, q1, q2, v1, v2, blo, bhi, wlo, whi, (tgt[0] / u1, tgt[1] / u2))
+    a1, a2 = pick_accel(m11, m12, m22, h1, h2, P[P_TMAX1], P[P_TMAX2], blo, bhi, wlo, whi,
+                        (tgt[0] / u1, tgt[1] / u2))
+    return a1, a2, m11, m12, m22, h1, h2
 
 
 @njit(cache=True, inline="always")
@@ -218,6 +228,12 @@ def _torque_of(P, q1, q2, v1, v2, a1, a2):
     (``a`` is realizable by construction)."""
     m11, m12, m22 = mass_matrix(P, q2)
     h1, h2 = bias(P, q1, q2, v1, v2)
+    return _torque_mh(P, m11, m12, m22, h1, h2, a1, a2)
+
+
+@njit(cache=True, inline="always")
+def _torque_mh(P, m11, m12, m22, h1, h2, a1, a2):
+    """:func:`_torque_of` from the inertia and bias at the state."""
     return (min(max(m11 * a1 + m12 * a2 + h1, -P[P_TMAX1]), P[P_TMAX1]),
             min(max(m12 * a1 + m22 * a2 + h2, -P[P_TMAX2]), P[P_TMAX2]))
 
@@ -357,7 +373,7 @@ def rollout(P, q1, q2, v1, v2, lag, p1, p2, slack=0.0):
     rest_prev = False
     resting = 0
     for j in range(hmax):
-        a1, a2 = backup_accel(P, q1, q2, v1, v2)
+        a1, a2, m11, m12, m22, h1, h2 = _backup_accel_mh(P, q1, q2, v1, v2)
         rest, d1, d2 = settled(P, q1, q2, v1, v2, a1, a2)
         if rest and (lag == 0 or rest_prev) and holds(P, q1, q2, d1, d2):
             return True, j
@@ -370,17 +386,19 @@ def rollout(P, q1, q2, v1, v2, lag, p1, p2, slack=0.0):
             return False, j + 1
         rest_prev = rest
         if lag == 0:
-            t1, t2 = _torque_of(P, q1, q2, v1, v2, a1, a2)
+            t1, t2 = _torque_mh(P, m11, m12, m22, h1, h2, a1, a2)
         else:
             t1, t2 = p1, p2
-            p1, p2 = _torque_of(P, q1, q2, v1, v2, a1, a2)
+            p1, p2 = _torque_mh(P, m11, m12, m22, h1, h2, a1, a2)
         # coarse sub-steps, positions bounded for the fine grid's margin; a check that
         # fails only for the widening is redone on the fine grid (docs/design.md §4.3)
         d1 = d2 = 0.0
         if P[P_ROBUST] != 0.0:
             d1, d2 = worst_push(P, q1, q2, v1, v2, t1, t2, True)
-        c = coarse_step(P, q1, q2, v1, v2, t1, t2, P[P_DT], int(P[P_NCOARSE]),
-                        int(P[P_NSUB]), P[P_AMAX], d1, d2)
+        # the model's acceleration under t, as forward() computes it (same M and h)
+        f1, f2 = solve2(m11, m12, m22, t1 - h1, t2 - h2)
+        c = coarse_step_from(P, q1, q2, v1, v2, t1, t2, P[P_DT], int(P[P_NCOARSE]),
+                             int(P[P_NSUB]), P[P_AMAX], d1, d2, f1, f2)
         z = c[:8]
         if c[8] and not _inside(P, z, mg):
             z = worst_step(P, q1, q2, v1, v2, t1, t2, True)

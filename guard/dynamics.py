@@ -15,7 +15,7 @@ from .layout import P_A, P_B, P_D, P_G1, P_G2, P_MI11, P_MI12, P_MI22
 from .params import ArmParams
 
 __all__ = ["TwoLinkArm", "mass_matrix", "bias", "forward", "inverse", "zoh_step", "zoh_step_d",
-           "coarse_step", "coarse_error", "local_accel", "forward_kinematics", "posture_grid"]
+           "coarse_step", "coarse_step_from", "coarse_error", "local_accel", "forward_kinematics", "posture_grid"]
 
 
 @njit(cache=True, inline="always")
@@ -72,6 +72,14 @@ def _rk4(m, q1, q2, dq1, dq2, t1, t2, h, d1, d2):
     """One RK4 sub-step of length ``h`` under the held torque, ``d`` added to the
     acceleration; returns the new ``(q1, q2, dq1, dq2)``."""
     a1, a2 = forward(m, q1, q2, dq1, dq2, t1, t2)
+    return _rk4_from(m, q1, q2, dq1, dq2, t1, t2, h, d1, d2, a1, a2)
+
+
+@njit(cache=True, inline="always")
+def _rk4_from(m, q1, q2, dq1, dq2, t1, t2, h, d1, d2, a1, a2):
+    """:func:`_rk4` given the model's acceleration ``a`` at the start (``forward``'s, without
+    ``d``): a caller that has it (the rollout, the position bound) saves one evaluation of
+    the dynamics of the four, with the same result to the bit."""
     a1 += d1
     a2 += d2
     k1q1, k1q2, k1v1, k1v2 = dq1, dq2, a1, a2
@@ -134,6 +142,13 @@ def local_accel(m, q1, q2, v1, v2, t1, t2, H, amax, d1=0.0, d2=0.0):
     worst-case plant's) is added to the bound; ``amax`` must then bound ``|q̈ + d|``.
     """
     a1, a2 = forward(m, q1, q2, v1, v2, t1, t2)
+    return local_accel_from(m, q1, q2, v1, v2, H, amax, d1, d2, a1, a2)
+
+
+@njit(cache=True, inline="always")
+def local_accel_from(m, q1, q2, v1, v2, H, amax, d1, d2, a1, a2):
+    """:func:`local_accel` given the model's acceleration ``a`` [rad/s²] under the held
+    torque at ``(q, v)``."""
     b = abs(m[P_B])
     g1 = abs(m[P_G1])
     g2 = abs(m[P_G2])
@@ -166,6 +181,17 @@ def coarse_step(m, q1, q2, dq1, dq2, t1, t2, dt, ncoarse, nsub, amax, d1=0.0, d2
     widened by the rest, and ``padded`` says so, so that a check it fails can be redone on
     the fine grid.
     """
+    a1, a2 = forward(m, q1, q2, dq1, dq2, t1, t2)
+    return coarse_step_from(m, q1, q2, dq1, dq2, t1, t2, dt, ncoarse, nsub, amax, d1, d2,
+                            a1, a2)
+
+
+@njit(cache=True)
+def coarse_step_from(m, q1, q2, dq1, dq2, t1, t2, dt, ncoarse, nsub, amax, d1, d2, a1, a2):
+    """:func:`coarse_step` given the model's acceleration ``a`` [rad/s²] under ``t`` at the
+    start: each sub-step's one evaluation at its start serves both the position bound and
+    RK4's first stage (5 evaluations of the dynamics per sub-step, not 6; the same result to
+    the bit)."""
     H = dt / ncoarse
     hf = dt / nsub
     # what the plan margin holds (the fine grid's reversal bound); |q̈ + d| ≤ amax + |d|
@@ -175,9 +201,11 @@ def coarse_step(m, q1, q2, dq1, dq2, t1, t2, dt, ncoarse, nsub, amax, d1=0.0, d2
     lo2 = hi2 = q2
     pad1 = 0.0
     pad2 = 0.0
-    for _ in range(ncoarse):
-        A1, A2 = local_accel(m, q1, q2, dq1, dq2, t1, t2, H, amax, d1, d2)
-        n1, n2, w1, w2 = _rk4(m, q1, q2, dq1, dq2, t1, t2, H, d1, d2)
+    for k in range(ncoarse):
+        if k > 0:
+            a1, a2 = forward(m, q1, q2, dq1, dq2, t1, t2)
+        A1, A2 = local_accel_from(m, q1, q2, dq1, dq2, H, amax, d1, d2, a1, a2)
+        n1, n2, w1, w2 = _rk4_from(m, q1, q2, dq1, dq2, t1, t2, H, d1, d2, a1, a2)
         if not _monotone(dq1, w1, A1 * H):
             pad1 = max(pad1, A1 * H * H / 8.0 - base)
         if not _monotone(dq2, w2, A2 * H):
