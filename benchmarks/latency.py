@@ -10,7 +10,8 @@ run on this machine.
    ``step()`` call and the decision alone (guard kernel, QP solve call), p50/p99/max; the
    bare OSQP solve of the 2-variable QP timed beside them.
 3. Through ``ArmGuard.fmu`` in the fmpy master at δt ∈ {1, 2, 5, 10, 20} ms: ``doStep``
-   p50/p99/max and the first step, against the bare kernel on the same scenario; and the
+   p50/p99/max and the first step; its overhead per step over a twin guard fed the same
+   inputs in the same loop (the bare compiled decision); and the
    same with every parameter left at its default (the guard built for 1 ms meets the
    host's step in its first ``doStep``).
 4. The 5 s paper co-simulation through the three FMUs: wall time of the loop.
@@ -95,10 +96,30 @@ def python_api(repeat: int) -> dict:
     return out
 
 
+def twin_kernel(sc):
+    """A guard twin of the FMU's (same model, limits, δt, defaults) and the ``twin`` callback
+    of :func:`fmu_src.master.run_fmus` that feeds it the FMU's inputs after each ``doStep``
+    and returns its decision time [µs]; the torques it answered are kept in ``.tau`` (they
+    must be the FMU's: the same decision was timed)."""
+    from guard import IntervalGuard
+    g = IntervalGuard(sc.model, sc.limits, sc.dt)
+    g.warmup()
+    taus = []
+
+    def twin(meas, r):
+        out = g.step_inputs(*map(float, meas), *map(float, r))
+        taus.append(out[:2])
+        return out[6]
+    twin.tau = taus
+    return twin
+
+
 def through_fmu(repeat: int = 3) -> dict:
     """``ArmGuard.fmu`` in the fmpy master against the bare kernel, ``repeat`` runs of each
-    per δt. The overhead is the least p50 of ``doStep`` less the least p50 of the kernel: the
-    two come from different runs, and on a shared machine a slow run only adds time."""
+    per δt. The overhead is measured per step: after each ``doStep`` the master hands the
+    same inputs to a twin guard in the same process and times its compiled decision, and
+    ``p50_overhead_us`` is the median of the differences (the same decision, timed a few
+    microseconds apart). ``kernel`` is the bare kernel's own closed-loop run, for scale."""
     from bench.runner import run
     from bench.scenarios import get_scenario
     from fmu_src.master import run_defaults, run_fmus
@@ -106,18 +127,23 @@ def through_fmu(repeat: int = 3) -> dict:
     out = {}
     for dt in (0.001, 0.002, 0.005, 0.01, 0.02):
         sc = get_scenario("paper-high", dt)
-        fm, kn, df = [], [], []
+        fm, kn, df, ov = [], [], [], []
         for _ in range(repeat):
-            fm.append(run_fmus(sc).step_us)
+            twin = twin_kernel(sc)
+            tr = run_fmus(sc, twin=twin)
+            if not np.array_equal(np.array(twin.tau), tr.tau[:-1]):
+                raise AssertionError(f"δt = {dt}: the twin guard answered other torques")
+            fm.append(tr.step_us)
+            ov.append(tr.step_us - tr.decide_us)
             kn.append(run(sc, "interval").trace.decide_us)
             # a host that sets no parameter: the guard is built for the default 1 ms and
             # meets the step it is driven at in its first doStep
             df.append(run_defaults(sc.t_end, dt).step_us)
-        least = (lambda runs: min(float(np.nanpercentile(u, 50)) for u in runs))
         out[f"{dt * 1e3:g} ms"] = {"doStep": pct(np.concatenate(fm)),
                                    "first_us": [round(float(u[0]), 1) for u in fm],
                                    "kernel": pct(np.concatenate(kn)),
-                                   "p50_overhead_us": round(least(fm) - least(kn), 1),
+                                   "overhead": pct(np.concatenate(ov)),
+                                   "p50_overhead_us": [round(float(np.median(u)), 1) for u in ov],
                                    "defaults_doStep": pct(np.concatenate(df)),
                                    "defaults_first_us": [round(float(u[0]), 1) for u in df]}
     for name in ("paper-high", "paper-low"):

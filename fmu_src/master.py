@@ -139,12 +139,16 @@ def _open(fmu_dir) -> tuple:
                  for n, inst in zip(FMUS, ("reference", "guard", "arm")))
 
 
-def _loop(ref, grd, arm, dt: float, n: int, order: str, limits, noise=None, seed: int = 0) -> Trace:
+def _loop(ref, grd, arm, dt: float, n: int, order: str, limits, noise=None, seed: int = 0,
+          twin=None) -> Trace:
     """``n`` communication steps of ``dt`` through initialized FMUs, recorded as a Trace.
 
     Gauss–Seidel: reference and arm outputs at t → guard → its torque to the arm at once.
     Jacobi: the arm gets the torque the guard produced at the previous point. ``noise``
     (:class:`guard.sim.Noise`) is added to the state the master hands the guard.
+    ``twin(meas, ref_outputs) -> decide_us``, called after each timed ``doStep`` with the
+    guard's inputs, fills the trace's ``decide_us`` (a benchmark times the bare kernel on the
+    same inputs in the same loop with it).
     """
     rng = np.random.default_rng(seed)
     noisy = noise is not None and noise.active
@@ -155,6 +159,7 @@ def _loop(ref, grd, arm, dt: float, n: int, order: str, limits, noise=None, seed
     MB = np.zeros((n + 1, 2), dtype=np.int64)
     MB[n, 0] = -1
     US = np.empty(n)
+    DEC = np.full(n, np.nan)
     # Batched value references: one FMI call per direction and FMU per step.
     vr_ref = ref.reals(_RNAMES)
     vr_arm = arm.reals(_SNAMES + ("x", "y", "violation"))
@@ -177,6 +182,8 @@ def _loop(ref, grd, arm, dt: float, n: int, order: str, limits, noise=None, seed
         t0 = time.perf_counter_ns()
         G.doStep(currentCommunicationPoint=t[k], communicationStepSize=dt)
         US[k] = (time.perf_counter_ns() - t0) * 1e-3
+        if twin is not None:
+            DEC[k] = twin(meas, r)
         TAU[k] = tau = G.getReal(vr_gout)
         MB[k] = G.getInteger(vr_gint)
         if order == "jacobi":
@@ -187,11 +194,12 @@ def _loop(ref, grd, arm, dt: float, n: int, order: str, limits, noise=None, seed
         A.doStep(currentCommunicationPoint=t[k], communicationStepSize=dt)
         R.doStep(currentCommunicationPoint=t[k], communicationStepSize=dt)
     return Trace(t, S[:, 0:2], S[:, 2:4], Rr[:, 0:2], Rr[:, 2:4], TAU, TAU.copy(), MB[:, 0],
-                 MB[:, 1], S[:, 4:6], S[:, 6], US, limits)
+                 MB[:, 1], S[:, 4:6], S[:, 6], US, limits,
+                 decide_us=DEC if twin is not None else None)
 
 
 def _simulate(parameters: dict, dt: float, t_end: float, order: str, limits, fmu_dir,
-              timing: dict | None, noise=None, seed: int = 0) -> Trace:
+              timing: dict | None, noise=None, seed: int = 0, twin=None) -> Trace:
     """Set ``parameters`` (``{"reference": {...}, "guard": {...}, "arm": {...}}``, each
     possibly empty), initialize, run the loop, free the FMUs."""
     if order not in ("gauss-seidel", "jacobi"):
@@ -204,7 +212,7 @@ def _simulate(parameters: dict, dt: float, t_end: float, order: str, limits, fmu
         for f in fmus:
             f.initialize(0.0, t_end)
         t_loop = time.perf_counter()
-        trace = _loop(*fmus, dt, int(round(t_end / dt)), order, limits, noise, seed)
+        trace = _loop(*fmus, dt, int(round(t_end / dt)), order, limits, noise, seed, twin)
         if timing is not None:
             timing["instantiate_s"] = t_loop - t_inst
             timing["loop_s"] = time.perf_counter() - t_loop
@@ -215,13 +223,13 @@ def _simulate(parameters: dict, dt: float, t_end: float, order: str, limits, fmu
 
 
 def run_fmus(scenario, options: dict | None = None, fmu_dir: Path | None = None,
-             timing: dict | None = None, order: str | None = None) -> Trace:
+             timing: dict | None = None, order: str | None = None, twin=None) -> Trace:
     """Simulate ``scenario`` through the three FMUs; returns the same :class:`Trace` as the
     Python runner. ``options`` are extra guard parameters (e.g. ``kp``); ``timing`` (a dict)
     receives instantiation and loop wall times [s]. ``order`` is ``"gauss-seidel"`` (the
     guard's torque reaches the arm in the same step) or ``"jacobi"`` (every FMU steps on the
     values of the previous communication point: the torque arrives one step late); the
-    default is the scenario's ``master``."""
+    default is the scenario's ``master``; ``twin``: see :func:`_loop`."""
     if scenario.noise_std:
         raise ValueError("Gaussian noise_std is a Python-runner feature; give FMU runs a "
                          "bounded 'noise' table")
@@ -230,7 +238,7 @@ def run_fmus(scenario, options: dict | None = None, fmu_dir: Path | None = None,
     pars["guard"].update(options or {})
     return _simulate(pars, scenario.dt, scenario.t_end,
                      order or getattr(scenario, "master", "gauss-seidel"), scenario.limits,
-                     fmu_dir, timing, getattr(scenario, "noise", None), scenario.seed)
+                     fmu_dir, timing, getattr(scenario, "noise", None), scenario.seed, twin)
 
 
 def run_defaults(t_end: float, dt: float = 1e-3, order: str = "gauss-seidel", fmu_dir=None,
