@@ -23,7 +23,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .dynamics import bias, coarse_step_from, mass_matrix, solve2
+from .dynamics import bias, coarse_step_from, local_accel_from, mass_matrix, solve2
 from .layout import (P_AMAX, P_B, P_BUF, P_CBRAKE, P_DG1, P_DG2, P_DT, P_G1, P_G2, P_HSTEPS,
                      P_KP, P_KV, P_MGRID, P_MSTOP, P_NCOARSE, P_NDQ, P_NQ, P_NSUB, P_QMAX,
                      P_QMAX1, P_QMAX2, P_QMIN, P_QMIN1, P_QMIN2, P_ROBUST, P_TMAX1, P_TMAX2,
@@ -32,7 +32,7 @@ from .robust import (DEVIATION_PAD, ETA, buffer_push, drift_speed, model_deviati
                      rest_deviation, target_noise, worst_push, worst_step)
 
 __all__ = ["pick_accel", "limit_weights", "backup_accel", "backup_torque", "holds", "settled",
-           "rollout", "recovery_torque", "recovery_torque_aimed", "recovery_margin", "recovered",
+           "rollout", "tail_holds", "recovery_torque", "recovery_torque_aimed", "recovery_margin", "recovered",
            "step_inside", "emergency_torque", "plan_excursion", "fallback_torque"]
 
 
@@ -314,6 +314,79 @@ def holds(P, q1, q2, drift1=False, drift2=False):
             and P[P_QMIN2] + mg <= q2 <= P[P_QMAX2] - mg)
 
 
+#: Speed [rad/s] below which :func:`rollout` tries to end a plan on :func:`tail_holds`.
+TAIL_VMAX = 0.1
+#: The contraction :func:`tail_holds` must prove per step (β's own is 1 − c = 3/4).
+TAIL_RHO = 0.9
+
+
+@njit(cache=True)
+def tail_holds(P, q1, q2, V):
+    """The tail lemma (docs/design.md §4.2): from *every* state at posture ``q`` with
+    ``|q̇_i| ≤ V`` [rad/s], on the exact model with each torque applied at once, the plan
+    is safe. Proven, not simulated; False when the bounds below do not close (the plan then
+    goes on step by step).
+
+    Over a step β holds ``τ = M(q) a* + h(q, q̇)``, ``a* = −c q̇/δt``. Within it
+    ``|q̈(t) − a*| ≤ e``: :func:`guard.dynamics.local_accel_from`'s bound with
+    ``|q̈| ≤ c V/δt + e``, which a doubling search makes self-consistent (the deviation is 0
+    at the start and cannot reach an ``e`` whose bound is below ``e``). Then
+    ``|q̇⁺_i| ≤ (1 − c)|q̇_i| + e δt ≤ ρ V`` with ``ρ = 1 − c + e δt/V``, and ``e/V`` does
+    not grow as ``V`` shrinks, so every later step contracts by ``ρ`` (required ≤
+    :data:`TAIL_RHO`) and the joints travel at most ``D = V δt (1 + e δt/V)/(1 − ρ)``.
+    Over that travel the torque β needs stays within the limits: ``|G(q)|`` plus its
+    change over ``D``, the inertia rows (plus their change over ``D``) times ``c V/δt``, the
+    Coriolis torque at ``V`` and 0.1 % of ``τ_max``. So β brakes at its target at every
+    step (its torque realizable, :func:`backup_accel` returns the target), and the arm
+    stays within ``D`` of ``q``, which must lie inside the plan margins. Unlike
+    :func:`holds` at ``v_rest`` this covers the gravity gradient over the held step
+    (``e`` holds it), at the speeds where plans used to spend half their steps.
+    """
+    dt = P[P_DT]
+    c = P[P_CBRAKE]
+    V = max(V, P[P_VREST])
+    ab = c * V / dt
+    # Cheap refusals first (a plan calls this at every step below TAIL_VMAX until it
+    # holds): the travel is at least V δt / c (ρ ≥ 1 − c), with no deviation at all.
+    if not _tail_fits(P, q1, q2, V, ab, V * dt / c):
+        return False
+    # e: if F(e') < e' (F the bound for |q̈| ≤ a* + e'), the deviation never reaches e'
+    # and F(e') bounds it
+    ep = ab
+    e = np.inf
+    for _ in range(8):
+        A1, A2 = local_accel_from(P, q1, q2, V, V, dt, ab + ep, 0.0, 0.0, ab, ab)
+        f = max(A1, A2) - ab
+        if f < ep and max(A1, A2) < ab + ep:
+            e = f
+            break
+        ep *= 4.0
+    if not e < np.inf:
+        return False
+    rho = 1.0 - c + e * dt / V
+    if not rho <= TAIL_RHO:
+        return False
+    return _tail_fits(P, q1, q2, V, ab, V * dt * (1.0 + e * dt / V) / (1.0 - rho))
+
+
+@njit(cache=True, inline="always")
+def _tail_fits(P, q1, q2, V, ab, D):
+    """:func:`tail_holds`' room and torque: within ``D`` [rad] of ``q`` the plan margins
+    hold and β's braking at ``ab`` [rad/s²] with speeds ``≤ V`` is realizable."""
+    mg = P[P_MGRID] + D
+    if not (P[P_QMIN1] + mg <= q1 <= P[P_QMAX1] - mg and P[P_QMIN2] + mg <= q2 <= P[P_QMAX2] - mg):
+        return False
+    b = abs(P[P_B])
+    m11, m12, m22 = mass_matrix(P, q2)
+    g1, g2 = bias(P, q1, q2, 0.0, 0.0)
+    cor = 3.0 * b * V * V
+    need1 = (1e-3 * P[P_TMAX1] + abs(g1) + (abs(P[P_G1]) + 2.0 * abs(P[P_G2])) * D
+             + (abs(m11) + abs(m12) + 3.0 * b * D) * ab + cor)
+    need2 = (1e-3 * P[P_TMAX2] + abs(g2) + 2.0 * abs(P[P_G2]) * D
+             + (abs(m12) + abs(m22) + b * D) * ab + cor)
+    return need1 <= P[P_TMAX1] and need2 <= P[P_TMAX2]
+
+
 @njit(cache=True)
 def settled(P, q1, q2, v1, v2, a1=0.0, a2=0.0):
     """May the plan end here? Returns ``(settled, drift1, drift2)``; ``a`` [rad/s²] is β's
@@ -372,7 +445,12 @@ def rollout(P, q1, q2, v1, v2, lag, p1, p2, slack=0.0):
     hmax = int(P[P_HSTEPS])
     rest_prev = False
     resting = 0
+    tail = lag == 0 and P[P_ROBUST] == 0.0
     for j in range(hmax):
+        if tail:
+            vm = max(abs(v1), abs(v2))
+            if vm <= TAIL_VMAX and tail_holds(P, q1, q2, vm):
+                return True, j
         a1, a2, m11, m12, m22, h1, h2 = _backup_accel_mh(P, q1, q2, v1, v2)
         rest, d1, d2 = settled(P, q1, q2, v1, v2, a1, a2)
         if rest and (lag == 0 or rest_prev) and holds(P, q1, q2, d1, d2):

@@ -393,3 +393,69 @@ def test_rest_patience_fails_a_plan_resting_where_holding_is_unproven(arm, lim, 
     qm = 0.5 * (lim.q_min[1] + lim.q_max[1])
     if holds(P, q1, qm):
         assert rollout(P, q1, qm, 0.0, 0.0, lag, 0.0, 0.0)[0]
+
+
+TAIL_ARMS = ARMS + [(ArmParams.rods(1.0, 3.0, 0.4, 0.2, g=9.81),
+                     Limits((-1.5, -2.0), (1.0, 2.5), (2.0, 4.0), (12.0, 4.0)))]
+
+
+@pytest.mark.parametrize("arm,lim", TAIL_ARMS)
+@pytest.mark.parametrize("dt", [1e-3, 5e-3, 2e-2])
+def test_tail_lemma_holds_on_the_dense_plant(arm, lim, dt):
+    """Where :func:`tail_holds` proves a plan's tail (docs/design.md §4.2), β's plan from
+    every state at that posture with |q̇_i| ≤ V, integrated on a dense grid (50 RK4
+    sub-steps per step), brakes at its target at every step (its torque realizable: β
+    returns exactly −c q̇/δt), contracts the speed by TAIL_RHO per step, and stays inside
+    the plan margins until it is at rest. The states are the box's corners and random
+    points, at the largest V proven at each posture."""
+    from guard.backup import TAIL_RHO, tail_holds
+    P = param_vector(arm, lim, dt)
+    c = P[C.P_CBRAKE]
+    mg = P[C.P_MGRID]
+    rng = np.random.default_rng(7)
+    grid = [0.1 * 0.5 ** k for k in range(20)]
+    proven = vmax = 0
+    for q1, q2 in rng.uniform(lim.q_min, lim.q_max, (40, 2)):
+        V = next((V for V in grid if tail_holds(P, q1, q2, V)), None)
+        if V is None:
+            continue
+        proven += 1
+        vmax = max(vmax, V)
+        starts = [(s1 * V, s2 * V) for s1 in (-1, 1) for s2 in (-1, 1)]
+        starts += [tuple(x) for x in rng.uniform(-V, V, (4, 2))]
+        for v1, v2 in starts:
+            x = (q1, q2, v1, v2)
+            for _ in range(3000):
+                vm = max(abs(x[2]), abs(x[3]))
+                if vm < 1e-10 * V:
+                    break
+                a1, a2 = backup_accel(P, *x)
+                assert a1 == -c * x[2] / dt and a2 == -c * x[3] / dt
+                t = backup_torque(P, *x)
+                assert abs(t[0]) <= lim.tau_max[0] and abs(t[1]) <= lim.tau_max[1]
+                z = zoh_step(P, *x, *t, dt, 50)
+                assert lim.q_min[0] + mg <= z[4] and z[5] <= lim.q_max[0] - mg
+                assert lim.q_min[1] + mg <= z[6] and z[7] <= lim.q_max[1] - mg
+                assert max(abs(z[2]), abs(z[3])) <= TAIL_RHO * vm * (1 + 1e-9)
+                x = z[:4]
+            else:
+                raise AssertionError("no rest after 3000 steps")
+    # not vacuous: at 1 and 5 ms, and on arms without gravity at 20 ms, every arm has
+    # proven tails at speeds that matter (measured: 20-40 of 40 postures, V up to 0.003-0.1
+    # rad/s); a vertical arm at 20 ms has none (test_tail_lemma_refuses_where_its_bound_...)
+    if dt < 2e-2 or arm.g == 0:
+        assert proven >= 10 and vmax >= 1e-3, (proven, vmax)
+
+
+def test_tail_lemma_refuses_where_its_bound_does_not_close():
+    """A light vertical arm held upright at 20 ms: with gravity's gradient over a held step,
+    the lemma's bound proves a contraction of the speed by only ρ = 0.95 per step, above
+    TAIL_RHO (measured on the dense plant: 0.76), so no speed is proven there and its plans
+    still run to v_rest; at 1 ms the same posture's tail is proven."""
+    from guard.backup import tail_holds
+    arm = ArmParams.rods(0.3, 0.2, 0.5, 0.5, g=9.81)
+    lim = Limits((-3.0, -3.0), (3.0, 3.0), (3.0, 3.0), (20.0, 10.0))
+    P = param_vector(arm, lim, 2e-2)
+    assert not any(tail_holds(P, np.pi / 2, 0.0, 0.1 * 0.5 ** k) for k in range(20))
+    P1 = param_vector(arm, lim, 1e-3)
+    assert tail_holds(P1, np.pi / 2, 0.0, 1e-3)
