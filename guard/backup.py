@@ -446,10 +446,14 @@ def rollout(P, q1, q2, v1, v2, lag, p1, p2, slack=0.0):
     rest_prev = False
     resting = 0
     tail = lag == 0 and P[P_ROBUST] == 0.0
+    # the lemma contracts the largest speed, not each: a joint at rest may gain up to e δt
+    # while the other brakes, so the largest must be within every joint's v_max (review
+    # found a plan with v_max2 = 2e-3 rad/s called safe at step 0, past it at step 1)
+    vtail = min(TAIL_VMAX, P[P_VMAX1], P[P_VMAX2])
     for j in range(hmax):
         if tail:
             vm = max(abs(v1), abs(v2))
-            if vm <= TAIL_VMAX and tail_holds(P, q1, q2, vm):
+            if vm <= vtail and tail_holds(P, q1, q2, vm):
                 return True, j
         a1, a2, m11, m12, m22, h1, h2 = _backup_accel_mh(P, q1, q2, v1, v2)
         rest, d1, d2 = settled(P, q1, q2, v1, v2, a1, a2)

@@ -31,15 +31,15 @@ import numpy as np
 from numba import njit
 
 from .backup import (accel_scales, backup_torque, fallback_torque, limit_weights, pick_accel,
-                     recovery_margin, recovery_torque_aimed,
+                     recovery_margin, recovery_torque, recovery_torque_aimed,
                      rollout, step_inside)
 from .certificate import certify_state
 from .dynamics import bias, inverse, mass_matrix, solve2, zoh_step
 from .interval import add, scale
 from .tube import enclose_step, tube_accept, tube_torque
 from .robust import DEVIATION_PAD, model_deviation, noise_shift, strict_shift, worst_step
-from .layout import (P_BUDGET, P_DT, P_EPS, P_KP, P_KV, P_LSITER, P_MGRID, P_MHARD, P_MSLACK,
-                     P_NDQ, P_ROBUST, P_TOK,
+from .layout import (P_BUDGET, P_CBRAKE, P_DT, P_EPS, P_KP, P_KV, P_LSITER, P_MGRID, P_MHARD,
+                     P_MSLACK, P_NDQ, P_ROBUST, P_TOK,
                      P_MSTOP, P_NQ, P_NSUB, P_OBJ, P_QMAX, P_QMAX1, P_QMAX2, P_QMIN, P_QMIN1, P_QMIN2,
                      P_REFINE, P_ROLLOUT, P_TMAX, P_TMAX1, P_TMAX2, P_VMAX1, P_VMAX2, P_VREST,
                      R_DDQ1, R_DDQ2, R_DQ1, R_DQ2, R_Q1, R_Q2, R_QN1, R_QN2, R_SIZE)
@@ -933,6 +933,14 @@ def recovery_step(P, q1, q2, dq1, dq2, r, tn1, tn2, use_tn):
     if not use_tn:
         tn1, tn2 = computed_torque(P, c1, c2, w1, w2, r[R_Q1], r[R_Q2], r[R_DQ1], r[R_DQ2],
                                    r[R_DDQ1], r[R_DDQ2])
+    r1 = recovery_margin(P, 0)
+    r2 = recovery_margin(P, 1)
+    if 4.0 * r1 > P[P_QMAX1] - P[P_QMIN1] or 4.0 * r2 > P[P_QMAX2] - P[P_QMIN2]:
+        # Recovery cannot end where its margin (with declared uncertainty, the buffer) does
+        # not fit the range: aimed, the arm would then track uncertified for ever (on a
+        # randomized ±10 % arm whose buffer was 6.2 rad, until it passed a limit by 0.29
+        # rad). The joints inside brake.
+        return recovery_torque(P, q1, q2, dq1, dq2)
     s = step_context(P, c1, c2, w1, w2)
     wt1, wt2 = target_velocity(P, s, tn1, tn2, r[R_QN1], r[R_QN2])
     # A joint inside aims under its one-joint braking curve. One already faster than that
@@ -945,19 +953,24 @@ def recovery_step(P, q1, q2, dq1, dq2, r, tn1, tn2, use_tn):
     in2 = P[P_QMIN2] < q2 < P[P_QMAX2]
     vr = P[P_VREST]   # a joint at rest on its margin is not "too fast"
     if (in1 and not -dn1 - vr <= w1 <= up1 + vr) or (in2 and not -dn2 - vr <= w2 <= up2 + vr):
-        return backup_torque(P, c1, c2, w1, w2)
+        return _backup_at(P, c1, c2, w1, w2)
     # It aims under half the deceleration (the whole of it, whose posture and Coriolis
     # changes are no certificate's business here, left joint 1 there 2 mm past its limit),
     # and stops where recovery ends: aimed at the search's margin, the joints of paper-high
     # followed the reference to their limits in mode 4 and never came back to certified
     # operation.
+    # It closes the gap at β's rate, c per step, not in one: a master applying the torque
+    # one step late makes a one-step (deadbeat) aim oscillate (the lagged recurrence
+    # v⁺ = v + (w − v⁻) has roots on the unit circle; at c the double root 1/2, §4.1): on
+    # randomized arms at 10 and 20 ms it swung ±1.5 rad/s in mode 4 until a joint passed
+    # its limit by 0.6 rad.
     k = RECOVERY_CURVE
-    ms = 2.0 * max(recovery_margin(P, 0), recovery_margin(P, 1))
+    ms = 2.0 * max(r1, r2)
     up1, dn1, up2, dn2 = braking_curve(P, s, ms)
-    idt = 1.0 / P[P_DT]
+    g = P[P_CBRAKE] / P[P_DT]
     return recovery_torque_aimed(P, q1, q2, dq1, dq2,
-                                 (_clip(wt1, -k * dn1, k * up1) - w1) * idt,
-                                 (_clip(wt2, -k * dn2, k * up2) - w2) * idt)
+                                 (_clip(wt1, -k * dn1, k * up1) - w1) * g,
+                                 (_clip(wt2, -k * dn2, k * up2) - w2) * g)
 
 
 @njit(cache=True)

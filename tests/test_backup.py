@@ -427,7 +427,8 @@ def test_tail_lemma_holds_on_the_dense_plant(arm, lim, dt):
             x = (q1, q2, v1, v2)
             for _ in range(3000):
                 vm = max(abs(x[2]), abs(x[3]))
-                if vm < 1e-10 * V:
+                if vm < 1e-6 * V:
+                    # below that, rounding in τ − h (not the lemma) sets the speed
                     break
                 a1, a2 = backup_accel(P, *x)
                 assert a1 == -c * x[2] / dt and a2 == -c * x[3] / dt
@@ -459,3 +460,20 @@ def test_tail_lemma_refuses_where_its_bound_does_not_close():
     assert not any(tail_holds(P, np.pi / 2, 0.0, 0.1 * 0.5 ** k) for k in range(20))
     P1 = param_vector(arm, lim, 1e-3)
     assert tail_holds(P1, np.pi / 2, 0.0, 1e-3)
+
+
+def test_tail_lemma_keeps_each_joint_within_its_speed_limit():
+    """The lemma contracts the largest speed; a joint at rest may gain up to e δt while the
+    other brakes. Where a v_max is below that (review's case: v_max2 = 2e-3 rad/s, joint 1
+    at 0.1 rad/s), the plan may not end on the lemma: it was called safe at step 0 and
+    passed v_max2 at step 1 on the dense plant."""
+    arm = ArmParams.rods(3.7096693974065373, 0.025766453440125753, 0.09148595554220608,
+                         0.531786187310703, g=9.81)
+    lim = Limits((-3.1, -3.1), (3.1, 3.1), (1.0, 2e-3), (7.787124693166878, 0.2312993684373852))
+    dt = 0.02
+    P = param_vector(arm, lim, dt)
+    x = (1.2786729926053795, -0.9345480902568859, 0.1, 0.0)
+    t = backup_torque(P, *x)
+    z = zoh_step(P, *x, *t, dt, 100)
+    assert abs(z[3]) > lim.v_max[1], "the case: β's first step passes v_max2"
+    assert not rollout(P, *x, 0, 0.0, 0.0)[0]

@@ -471,7 +471,7 @@ def test_undeclared_noise_recovery_keeps_tracking_without_chatter():
     ``noise`` scenario): the arm hugs the limits and is read beyond them 38 % of the time.
     Braking the joint inside during recovery froze joint 1 2.7e-2 rad short of its target
     (excess 7.6e-3 rad) and flipped the torque at 37 /s between modes 1 and 4; measured
-    now: excess -1.2e-4 rad, 27 flips/s, violation 5.5e-4 rad (it was 1.2e-3: a violation
+    now: excess -7.9e-5 rad, 22.8 flips/s, violation 7.1e-4 rad (it was 1.2e-3: a violation
     is expected here, the noise is not declared)."""
     from bench.runner import run as bench_run
     from bench.scenarios import get_scenario
