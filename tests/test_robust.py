@@ -245,7 +245,8 @@ def _violator(name):
                    "admits no tube on this arm, and the worst-case rollout it falls back on "
                    "violates here; strict, so that a change shows up here and the record is "
                    "updated")
-@pytest.mark.parametrize("name", ["random-201-23", "random-201-15", "random-206-6"])
+@pytest.mark.parametrize("name", ["random-201-23", "random-201-15", "random-206-6",
+                                  "random-215-87"])
 def test_known_robust_violations_are_still_open(name):
     from bench.runner import run
     assert run(_violator(name), "interval").metrics.max_violation_rad == 0.0
