@@ -32,8 +32,8 @@ from .robust import (DEVIATION_PAD, ETA, buffer_push, drift_speed, model_deviati
                      rest_deviation, target_noise, worst_push, worst_step)
 
 __all__ = ["pick_accel", "limit_weights", "backup_accel", "backup_torque", "holds", "settled",
-           "rollout", "tail_holds", "recovery_torque", "recovery_torque_aimed", "recovery_margin", "recovered",
-           "step_inside", "emergency_torque", "plan_excursion", "fallback_torque"]
+           "rollout", "tail_holds", "recovery_torque", "recovery_torque_aimed", "recovery_margin",
+           "recovered", "step_inside", "emergency_torque", "plan_excursion", "fallback_torque"]
 
 
 #: Steps a plan may rest (``settled``) without :func:`holds` before :func:`rollout` fails

@@ -15,7 +15,8 @@ from .layout import P_A, P_B, P_D, P_G1, P_G2, P_MI11, P_MI12, P_MI22
 from .params import ArmParams
 
 __all__ = ["TwoLinkArm", "mass_matrix", "bias", "forward", "inverse", "zoh_step", "zoh_step_d",
-           "coarse_step", "coarse_step_from", "coarse_error", "local_accel", "forward_kinematics", "posture_grid"]
+           "coarse_step", "coarse_step_from", "coarse_error", "local_accel", "forward_kinematics",
+           "posture_grid"]
 
 
 @njit(cache=True, inline="always")
