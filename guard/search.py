@@ -883,14 +883,12 @@ def inputs_ok(P, q1, q2, dq1, dq2, r, tn1, tn2, imp_q, imp_v, v_tol):
     return True
 
 
-@njit(cache=True)
-def guard_step(P, q1, q2, dq1, dq2, r, tn1, tn2, use_tn, shift, pu1, pu2, timing, chained=False):
-    """Clamp the measurement, form the nominal torque, run :func:`guard_kernel`.
-
-    ``r`` holds the reference at t (fields :data:`guard.layout.REF_FIELDS`);
-    ``shift`` [s] extrapolates it when the state was predicted ahead (actuation delay).
-    Returns ``(tau1, tau2, mode, boxes, tau1_raw, tau2_raw)``.
-    """
+@njit(cache=True, inline="always")
+def _clamped_nominal(P, q1, q2, dq1, dq2, r, tn1, tn2, use_tn, shift):
+    """The measurement clamped into the limits (less the hard margin) and ``v_max``, the
+    nominal torque there (``tn`` itself when ``use_tn``) and the reference position at
+    ``t + δt`` [rad], the reference extrapolated by ``shift`` [s]: ``(q1, q2, dq1, dq2, tn1,
+    tn2, qn1, qn2)``."""
     mh = P[P_MHARD]
     q1 = _clip(q1, P[P_QMIN1] + mh, P[P_QMAX1] - mh)
     q2 = _clip(q2, P[P_QMIN2] + mh, P[P_QMAX2] - mh)
@@ -909,6 +907,19 @@ def guard_step(P, q1, q2, dq1, dq2, r, tn1, tn2, use_tn, shift, pu1, pu2, timing
                                    r[R_Q2] + r[R_DQ2] * s + 0.5 * r[R_DDQ2] * s * s,
                                    r[R_DQ1] + r[R_DDQ1] * s, r[R_DQ2] + r[R_DDQ2] * s,
                                    r[R_DDQ1], r[R_DDQ2])
+    return q1, q2, dq1, dq2, tn1, tn2, qn1, qn2
+
+
+@njit(cache=True)
+def guard_step(P, q1, q2, dq1, dq2, r, tn1, tn2, use_tn, shift, pu1, pu2, timing, chained=False):
+    """Clamp the measurement, form the nominal torque, run :func:`guard_kernel`.
+
+    ``r`` holds the reference at t (fields :data:`guard.layout.REF_FIELDS`);
+    ``shift`` [s] extrapolates it when the state was predicted ahead (actuation delay).
+    Returns ``(tau1, tau2, mode, boxes, tau1_raw, tau2_raw)``.
+    """
+    q1, q2, dq1, dq2, tn1, tn2, qn1, qn2 = _clamped_nominal(P, q1, q2, dq1, dq2, r, tn1, tn2,
+                                                           use_tn, shift)
     t1, t2, mode, boxes, _, _ = guard_kernel(P, q1, q2, dq1, dq2, tn1, tn2, qn1, qn2,
                                              pu1, pu2, timing, chained)
     if mode == MODE_NOMINAL:
@@ -920,19 +931,13 @@ def guard_step(P, q1, q2, dq1, dq2, r, tn1, tn2, use_tn, shift, pu1, pu2, timing
 def recovery_step(P, q1, q2, dq1, dq2, r, tn1, tn2, use_tn):
     """Mode 4's torque (:func:`guard.backup.recovery_torque_aimed`): a joint beyond its limit
     is brought back, a joint inside aims where the search would (:func:`target_velocity`
-    of the nominal torque at the clamped measurement, reached in one step). Braking the
+    of the nominal torque at the clamped measurement, approached at β's rate). Braking the
     inside joint instead froze it wherever noise the guard was not told of read the other
     joint beyond its limit: on paper-high with σ = 1e-4 rad, 38 % of the steps were mode 4,
     joint 1 stood 2.7e-2 rad short of its target, and the torque flipped at 37 /s between
     the two modes (docs/design.md §11)."""
-    mh = P[P_MHARD]
-    c1 = _clip(q1, P[P_QMIN1] + mh, P[P_QMAX1] - mh)
-    c2 = _clip(q2, P[P_QMIN2] + mh, P[P_QMAX2] - mh)
-    w1 = _clip(dq1, -P[P_VMAX1], P[P_VMAX1])
-    w2 = _clip(dq2, -P[P_VMAX2], P[P_VMAX2])
-    if not use_tn:
-        tn1, tn2 = computed_torque(P, c1, c2, w1, w2, r[R_Q1], r[R_Q2], r[R_DQ1], r[R_DQ2],
-                                   r[R_DDQ1], r[R_DDQ2])
+    c1, c2, w1, w2, tn1, tn2, qn1, qn2 = _clamped_nominal(P, q1, q2, dq1, dq2, r, tn1, tn2,
+                                                         use_tn, 0.0)
     r1 = recovery_margin(P, 0)
     r2 = recovery_margin(P, 1)
     if 4.0 * r1 > P[P_QMAX1] - P[P_QMIN1] or 4.0 * r2 > P[P_QMAX2] - P[P_QMIN2]:
@@ -942,7 +947,7 @@ def recovery_step(P, q1, q2, dq1, dq2, r, tn1, tn2, use_tn):
         # rad). The joints inside brake.
         return recovery_torque(P, q1, q2, dq1, dq2)
     s = step_context(P, c1, c2, w1, w2)
-    wt1, wt2 = target_velocity(P, s, tn1, tn2, r[R_QN1], r[R_QN2])
+    wt1, wt2 = target_velocity(P, s, tn1, tn2, qn1, qn2)
     # A joint inside aims under its one-joint braking curve. One already faster than that
     # toward a limit can stop only with the other joint's help, which β's plan (the one
     # the last certified step covered) gives and a recovering joint does not: β then. On
