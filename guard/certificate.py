@@ -199,7 +199,7 @@ def _one_clock(u1, d1, u2, d2):
     return master1, rl, rh
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _cell_torque(P, u1, d1, u2, d2, q1l, q1h, q2l, q2h, r1l, r1h, r2l, r2h):
     """Enclosure ``(t1l, t1h, t2l, t2h)`` of the path torque over one cell of (ρ1, ρ2)."""
     p1l, p1h, w1l, w1h, a1l, a1h = _cell_state(u1, d1, q1l, q1h, r1l, r1h)

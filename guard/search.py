@@ -277,7 +277,7 @@ def ray_candidate(P, s, cq, cv):
 
 
 @njit(cache=True)
-def accept(P, q1, q2, dq1, dq2, t1, t2, xj, bj, timing, strict=True):
+def accept(P, q1, q2, dq1, dq2, t1, t2, xj, bj, timing, strict=1.0):
     """Is holding torque ``t`` over the next step certified? (docs/design.md §4)
 
     Guard (``P_ROLLOUT = 1``): the held step stays inside the limits and the backup plan
@@ -288,36 +288,41 @@ def accept(P, q1, q2, dq1, dq2, t1, t2, xj, bj, timing, strict=True):
     guard outputs at ``xj``), is safe.
     Foil (``P_ROLLOUT = 0``): the exact step's end state has a certified stopping path.
 
-    A new action (``strict``) must clear the margins by ``P_MSLACK`` more than the backup
-    plan's own next torque does: the plan re-planned from the measured state, which the
-    plant integrated a little differently, then still passes (docs/design.md §4.4).
+    A new action (``strict`` 1.0; the backup's own torque: 0.0) must clear the margins by
+    ``P_MSLACK`` more than the backup plan's own next torque does: the plan re-planned from
+    the measured state, which the plant integrated a little differently, then still passes
+    (docs/design.md §4.4). (``strict`` is a float, not a bool: numba compiles a function
+    once per literal argument, and this one holds the whole certificate.)
     """
     if P[P_ROLLOUT] == 0.0:
         return exact_check(P, q1, q2, dq1, dq2, t1, t2) == 1
-    sl = P[P_MSLACK] if strict else 0.0
+    sl = P[P_MSLACK] if strict != 0.0 else 0.0
     if _tube_on(P):
         # declared uncertainty with a verified tube: every path of every plant (§11)
-        return tube_accept(P, q1, q2, dq1, dq2, t1, t2, xj, timing, sl, TUBE_GROW if strict else 0.0)
+        return tube_accept(P, q1, q2, dq1, dq2, t1, t2, xj, timing, sl,
+                           TUBE_GROW if strict != 0.0 else 0.0)
     # With declared uncertainty (§11) the step starts from the worst true state; a new
     # action's plan starts two measurement errors and STRICT_SHIFT one-step deviation bounds
     # further still (strict_shift), so that the next step's re-planned backup (from a
     # measurement one error off a true state the worst-case step bounds) is a milder case.
-    ks = STRICT_SHIFT if strict else 0.0
-    if timing != 2:
-        x1, x2, x3, x4 = noise_shift(P, q1, q2, dq1, dq2, 1.0)
+    ks = STRICT_SHIFT if strict != 0.0 else 0.0
+    # lag 0: the torque applied at once, from the worst true state; lag 1: one step late,
+    # from xj, the plan starting with bj. (A loop, not two calls with the constants 0 and 1:
+    # numba compiles a function once per literal argument, and the rollout is the largest.)
+    for lag in range(2):
+        if (lag == 0 and timing == 2) or (lag == 1 and timing == 0):
+            continue
+        if lag == 0:
+            x1, x2, x3, x4 = noise_shift(P, q1, q2, dq1, dq2, 1.0)
+            p1, p2 = 0.0, 0.0
+        else:
+            x1, x2, x3, x4 = xj[0], xj[1], xj[2], xj[3]
+            p1, p2 = bj[0], bj[1]
         ok, n1, n2, w1, w2 = step_inside(P, x1, x2, x3, x4, t1, t2, sl)
         if not ok:
             return False
         n1, n2, w1, w2 = strict_shift(P, x1, x2, x3, x4, t1, t2, n1, n2, w1, w2, ks)
-        safe, _ = rollout(P, n1, n2, w1, w2, 0, 0.0, 0.0, sl)
-        if not safe:
-            return False
-    if timing != 0:
-        ok, n1, n2, w1, w2 = step_inside(P, xj[0], xj[1], xj[2], xj[3], t1, t2, sl)
-        if not ok:
-            return False
-        n1, n2, w1, w2 = strict_shift(P, xj[0], xj[1], xj[2], xj[3], t1, t2, n1, n2, w1, w2, ks)
-        safe, _ = rollout(P, n1, n2, w1, w2, 1, bj[0], bj[1], sl)
+        safe, _ = rollout(P, n1, n2, w1, w2, lag, p1, p2, sl)
         if not safe:
             return False
     return True
@@ -338,7 +343,7 @@ def _backup_at(P, q1, q2, v1, v2):
 
 
 @njit(cache=True, inline="always")
-def _accept_at(P, s, t1, t2, xj, bj, timing, strict=True):
+def _accept_at(P, s, t1, t2, xj, bj, timing, strict=1.0):
     return accept(P, s.q1, s.q2, s.dq1, s.dq2, t1, t2, xj, bj, timing, strict)
 
 
@@ -604,7 +609,7 @@ def toward_goal(P, s, wt1, wt2, goal, xj, bj, timing):
     """
     ub1, ub2 = _backup_at(P, s.q1, s.q2, s.dq1, s.dq2)
     boxes = 1
-    if not _accept_at(P, s, ub1, ub2, xj, bj, timing, False):
+    if not _accept_at(P, s, ub1, ub2, xj, bj, timing, 0.0):
         return False, 0.0, 0.0, 0.0, 0.0, np.inf, boxes
     g1, g2, ga1, ga2 = goal
     slo = 0.0
@@ -621,7 +626,8 @@ def toward_goal(P, s, wt1, wt2, goal, xj, bj, timing):
     if slo < 1.0:
         # A joint blocked at its limit stops the line search for both: move each
         # joint's acceleration toward its goal alone, the other's kept.
-        t1, t2, boxes = _coordinate_push(P, s, t1, t2, ga1, ga2, xj, bj, timing, boxes)
+        t1, t2, nb = _coordinate_push(P, s, t1, t2, ga1, ga2, xj, bj, timing)
+        boxes += nb
     c1, c2 = _velocity_of(P, s, t1, t2)
     return True, t1, t2, c1, c2, (c1 - wt1) ** 2 + (c2 - wt2) ** 2, boxes
 
@@ -695,7 +701,7 @@ def guard_kernel(P, q1, q2, dq1, dq2, tn1, tn2, qn1, qn2, pu1, pu2, timing, chai
     ray = ray_candidate(P, s, cq, cv)
     if P[P_ROLLOUT] == 0.0:
         have, bt1, bt2, bw1, bw2, bobj, nb = rescheduled(P, s, cq, cv, box, wt1, wt2, ray,
-                                                         xj, bj, timing)
+                                                         xj, bj, timing, np.inf)
         boxes += nb
         if not have:
             ok, t1, t2 = _foil_ray(P, s, ray)
@@ -725,10 +731,11 @@ def guard_kernel(P, q1, q2, dq1, dq2, tn1, tn2, qn1, qn2, pu1, pu2, timing, chai
 
 
 @njit(cache=True)
-def _coordinate_push(P, s, t1, t2, ga1, ga2, xj, bj, timing, boxes):
+def _coordinate_push(P, s, t1, t2, ga1, ga2, xj, bj, timing):
     """From a certified torque ``t``, bisect each joint's acceleration toward the goal's
     (``ga``), the other joint's acceleration held; only realizable, certified points are
-    taken."""
+    taken. Returns ``(t1, t2, candidates tried)``."""
+    boxes = 0
     tm1 = P[P_TMAX1]
     tm2 = P[P_TMAX2]
     a1, a2 = solve2(s.m11, s.m12, s.m22, t1 - s.h1, t2 - s.h2)

@@ -317,9 +317,21 @@ def plan_step(P, b, lag, mq1, mq2, mv1, mv2, mg):
     dok, E1, E2 = beta_disturbance(P, al1, al2, max(V1, V2), nq1, nq2, nv1, nv2)
     if not dok:
         return False, 0.0, 0.0, 0.0, 0.0
-    ok1, b[0], b[1], b[2], b[3], m1, w1 = tube_map(P, 0, b[0], b[1], b[2], b[3], ns1, E1, A1l, A1h, mg)
-    ok2, b[4], b[5], b[6], b[7], m2, w2 = tube_map(P, 1, b[4], b[5], b[6], b[7], ns2, E2, A2l, A2h, mg)
-    return ok1 and ok2, m1, m2, w1, w2
+    # a loop over the joints, not two calls with the constants 0 and 1 (numba compiles a
+    # function once per literal argument)
+    ok = True
+    m1 = m2 = w1 = w2 = 0.0
+    for i in range(2):
+        k = 4 * i
+        ns, E, Al, Ah = (ns1, E1, A1l, A1h) if i == 0 else (ns2, E2, A2l, A2h)
+        oki, b[k], b[k + 1], b[k + 2], b[k + 3], m, w = tube_map(P, i, b[k], b[k + 1], b[k + 2],
+                                                                 b[k + 3], ns, E, Al, Ah, mg)
+        ok = ok and oki
+        if i == 0:
+            m1, w1 = m, w
+        else:
+            m2, w2 = m, w
+    return ok, m1, m2, w1, w2
 
 
 @njit(cache=True, inline="always")
@@ -457,13 +469,22 @@ def tube_accept(P, q1, q2, v1, v2, t1, t2, xj, timing, slack, grow):
     as in :func:`_step_then_plan`."""
     nq = P[P_NQ]
     nv = P[P_NDQ]
-    if timing != 2 and not _step_then_plan(P, q1, q2, v1, v2, nq, nq, nv, nv, t1, t2, False, slack,
-                                           grow):
-        return False
-    # a pending step whose enclosure did not close (xj's radii infinite) certifies nothing
-    if timing != 0 and not (math.isfinite(xj[4]) and _step_then_plan(
-            P, xj[0], xj[1], xj[2], xj[3], xj[4], xj[5], xj[6], xj[7], t1, t2, True, slack, grow)):
-        return False
+    # a loop over the two worlds, not two calls with the constants False and True: numba
+    # compiles a function once per literal argument, and the plan is the largest
+    for k in range(2):
+        lag = k == 1
+        if (not lag and timing == 2) or (lag and timing == 0):
+            continue
+        if not lag:
+            ok = _step_then_plan(P, q1, q2, v1, v2, nq, nq, nv, nv, t1, t2, lag, slack, grow)
+        else:
+            # a pending step whose enclosure did not close (xj's radii infinite) certifies
+            # nothing
+            ok = math.isfinite(xj[4]) and _step_then_plan(
+                P, xj[0], xj[1], xj[2], xj[3], xj[4], xj[5], xj[6], xj[7], t1, t2, lag, slack,
+                grow)
+        if not ok:
+            return False
     return True
 
 
