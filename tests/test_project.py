@@ -132,3 +132,50 @@ def test_paper_numbers_are_written_once():
     hits = [p.relative_to(ROOT) for p in _sources() + [ROOT / "bench" / "scenarios.toml"]
             if pat.search(p.read_text())]
     assert hits == [Path("guard/params.py")], hits
+
+
+#: The kernels whose compile takes seconds (docs/design.md §10): numba compiles a function
+#: once per literal argument and once per omitted default, so their callers inside ``guard``
+#: pass every argument, and none as an int or bool literal.
+_HEAVY_KERNELS = ("rollout", "accept", "_accept_at", "tube_accept", "_step_then_plan",
+                  "tube_plan", "plan_step", "tube_map", "rescheduled", "_coordinate_push")
+
+
+def _literal_calls(tree, params):
+    """``(line, callee, why)`` of every call of a heavy kernel in ``tree`` that would compile
+    a specialization of its own."""
+    bad = []
+    for node in ast.walk(tree):
+        if not (isinstance(node, ast.Call) and isinstance(node.func, ast.Name)
+                and node.func.id in params):
+            continue
+        name = node.func.id
+        for a in list(node.args) + [k.value for k in node.keywords]:
+            if isinstance(a, ast.Constant) and isinstance(a.value, (bool, int)):
+                bad.append((node.lineno, name, f"literal {a.value!r}"))
+        if params[name] is not None and len(node.args) + len(node.keywords) < params[name]:
+            bad.append((node.lineno, name, "a default omitted"))
+    return bad
+
+
+def _inlined(fn: ast.FunctionDef) -> bool:
+    """``@njit(..., inline="always")``: numba inlines the body, defaults and all, into each
+    caller, so an omitted default is no specialization of its own (a literal still is)."""
+    return any(isinstance(d, ast.Call) and any(k.arg == "inline" for k in d.keywords)
+               for d in fn.decorator_list)
+
+
+def test_heavy_kernels_compile_once():
+    trees = {p: ast.parse(p.read_text()) for p in sorted((ROOT / "guard").glob("*.py"))}
+    params = {n.name: None if _inlined(n) else len(n.args.args) for t in trees.values()
+              for n in ast.walk(t) if isinstance(n, ast.FunctionDef) and n.name in _HEAVY_KERNELS}
+    assert set(params) == set(_HEAVY_KERNELS)
+    bad = [f"{p.relative_to(ROOT)}:{line}: {name}: {why}" for p, t in trees.items()
+           for line, name, why in _literal_calls(t, params)]
+    assert not bad, "\n".join(bad)
+
+
+def test_heavy_kernel_check_can_fail():
+    tree = ast.parse("rollout(P, q1, q2, v1, v2, 0, 0.0, 0.0, sl)\naccept(P, a, b)")
+    got = _literal_calls(tree, {"rollout": 9, "accept": 11})
+    assert (1, "rollout", "literal 0") in got and (2, "accept", "a default omitted") in got
