@@ -243,10 +243,12 @@ def _in_buffers(P, i, lo, hi, d):
 
 
 @njit(cache=True)
-def tube_map(P, i, ql, qh, sl, sh, ns, E, Alo, Ahi, mg):
+def tube_map(P, i, ql, qh, sl, sh, ns, E, Alo, Ahi, mg, R, al):
     """One held step of every path of joint ``i`` from the box ``q ∈ [ql, qh]``,
     ``s ∈ [sl, sh]`` under β_r, its input off by at most ``ns`` in ``s``, its braking box
-    ``A ∈ [Alo, Ahi]``, the acceleration off its command by at most ``E``.
+    ``A ∈ [Alo, Ahi]``, the acceleration off its command by at most ``E``, a bound taken at
+    the box's largest command ``|a| ≤ al`` of which ``R`` per unit of ``|a|`` is the joint's
+    own share (:func:`beta_disturbance`).
 
     Returns ``(ok, ql, qh, sl, sh, mq, mv)``: ``ok`` when every path stays ``mg`` inside the
     position limits over the step and within ``v_max`` at its end; the next box; the largest
@@ -256,14 +258,29 @@ def tube_map(P, i, ql, qh, sl, sh, ns, E, Alo, Ahi, mg):
     with ``q``, ``s`` and the disturbance, and ``s + a δt`` increases with ``s``; the buffer
     term ``κ (y(q⁺) − y(q))`` is at most ``κ`` times the part of ``[q, q⁺]`` inside a buffer
     (``y`` has slope 1 there and 0 between), :func:`_in_buffers`.
+
+    The own share is paired with each corner's own command: the bound minus ``R |a|`` does
+    not decrease with ``|a|`` (the rest of :func:`_beta_bound` only grows with it), so at a
+    command ``a`` the true acceleration is within ``a ± (E − R (al − |a|))``, and with
+    ``R < 1`` the largest ``a + R |a|`` is at the largest command: the top corner's least
+    braking ``aup`` (likewise ``alo`` below). The corner argument above holds with it, since
+    ``s + (a + R |a|) δt`` still rises with ``s`` (``c (1 + R) < 1``). With ``R ≥ 1`` the box's
+    bound ``E`` is used at both corners, as before. (Taken at the largest command, the own
+    share cost joint 2 of a randomized arm 7 rad/s² of a braking it could count on of 11.5,
+    docs/design.md §11.)
     """
     dt = P[P_DT]
     c = P[P_TCB]
     kb = P[P_KBUF] / dt
     aup = _smax(-c * (sh - ns) / dt, Alo, Ahi)    # the top corner's least braking
     alo = _smin(-c * (sl + ns) / dt, Alo, Ahi)
-    bup = aup + E
-    blo = alo - E
+    eu = E
+    el = E
+    if R < 1.0 and c * (1.0 + R) < 1.0:
+        eu = E - R * max(al - abs(aup), 0.0)
+        el = E - R * max(al - abs(alo), 0.0)
+    bup = aup + eu
+    blo = alo - el
     vt = sh - kb * depth(P, qh, i)
     vb = sl - kb * depth(P, ql, i)
     ok = (qh + _peak(vt, bup, dt) <= P[P_QMAX[i]] - mg
@@ -323,9 +340,10 @@ def plan_step(P, b, lag, mq1, mq2, mv1, mv2, mg):
     m1 = m2 = w1 = w2 = 0.0
     for i in range(2):
         k = 4 * i
-        ns, E, Al, Ah = (ns1, E1, A1l, A1h) if i == 0 else (ns2, E2, A2l, A2h)
-        oki, b[k], b[k + 1], b[k + 2], b[k + 3], m, w = tube_map(P, i, b[k], b[k + 1], b[k + 2],
-                                                                 b[k + 3], ns, E, Al, Ah, mg)
+        ns, E, Al, Ah, R, al = ((ns1, E1, A1l, A1h, P[P_TR11], al1) if i == 0
+                                else (ns2, E2, A2l, A2h, P[P_TR22], al2))
+        oki, b[k], b[k + 1], b[k + 2], b[k + 3], m, w = tube_map(
+            P, i, b[k], b[k + 1], b[k + 2], b[k + 3], ns, E, Al, Ah, mg, R, al)
         ok = ok and oki
         if i == 0:
             m1, w1 = m, w

@@ -231,6 +231,39 @@ def test_inertia_bounds_widen_the_plant_factor():
     assert P[L.P_TFM] > 1.0
 
 
+@pytest.mark.parametrize("k", [2, 4, 5])
+def test_the_own_share_paired_with_a_smaller_command_still_bounds_it(k):
+    # tube_map charges a corner commanded |a| ≤ al the box's bound less R (al − |a|): the
+    # bound at |a| (on the same pointwise x, valid there since it only grows with |a|) must
+    # be below that, and the pairing must be where the tightening comes from: with twice
+    # the own share taken off, it is not a bound
+    lim, dt, declared = CASES[k]
+    P = param_vector(PAPER_ARM, lim, dt, GuardParams(**declared))
+    R = np.array([P[L.P_TR11], P[L.P_TR22]])
+    assert np.all(R > 0)
+    rng = np.random.default_rng(11)
+    checked = over = 0
+    for _ in range(300):
+        al = rng.uniform(0, 1, 2) * np.array([P[L.P_TACC1], P[L.P_TACC2]])
+        V = rng.uniform(0, 1) * max(lim.v_max)
+        nq = P[L.P_NQ] + rng.uniform(0, 1, 2) * V * dt
+        nv = P[L.P_NDQ] + rng.uniform(0, 0.2, 2) * al * dt
+        ok, E1, E2 = T.beta_disturbance(P, al[0], al[1], V, nq[0], nq[1], nv[0], nv[1])
+        if not ok:
+            continue
+        _, x1, x2, _, _ = T.pointwise_disturbance(P, al[0], al[1], V, nq[0], nq[1], nv[0], nv[1])
+        E = np.array([E1, E2])
+        for i in range(2):
+            a = al.copy()
+            a[i] = rng.uniform(0, 1) * al[i]
+            args = (P, a[0], a[1], V, nq[0], nq[1], nv[0], nv[1], x1, x2)
+            at_a = 0.5 * (np.array(T._beta_bound(*args, 0.0)) + np.array(T._beta_bound(*args, dt)))
+            assert at_a[i] <= E[i] - R[i] * (al[i] - a[i]) + 1e-12 * E[i]
+            over += at_a[i] > E[i] - 2.0 * R[i] * (al[i] - a[i]) + 1e-12 * E[i]
+            checked += 1
+    assert checked >= 200 and over > checked // 2
+
+
 @pytest.mark.parametrize("k", [0, 5, 6])
 def test_the_mean_in_step_disturbance_bounds_every_instant(k):
     # beta_disturbance returns (F(0) + F(δt))/2 for a convex nondecreasing F(t): that must
