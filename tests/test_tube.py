@@ -231,6 +231,68 @@ def test_inertia_bounds_widen_the_plant_factor():
     assert P[L.P_TFM] > 1.0
 
 
+def _map_escapes(P, share, rng, boxes=200, paths=100):
+    """Paths of one joint's box under β_r, each with its own measurement error, braking scale
+    and a disturbance as large as the map allows at its own command, that leave the box
+    :func:`guard.tube.tube_map` gives them (its own-share argument taken with ``share`` × R)."""
+    dt, c, kb, mg = P[L.P_DT], P[L.P_TCB], P[L.P_KBUF] / P[L.P_DT], P[L.P_MGRID]
+    R = (P[L.P_TR11], P[L.P_TR22])
+    qmin, qmax = (P[L.P_QMIN1], P[L.P_QMIN2]), (P[L.P_QMAX1], P[L.P_QMAX2])
+    buf = (P[L.P_BUF1], P[L.P_BUF2])
+    escapes = 0
+    for trial in range(boxes):
+        lag, i = bool(trial % 2), trial // 2 % 2
+        b = np.zeros(8)
+        for j in range(2):   # boxes at the upper buffer (most of them) or anywhere
+            w = 10 ** rng.uniform(-8, -4.5)
+            qc = (rng.uniform(qmax[j] - 1.5 * buf[j], qmax[j] - mg - w) if rng.random() < 0.6
+                  else rng.uniform(0.9 * qmin[j], 0.9 * qmax[j]))
+            sw, sc = 10 ** rng.uniform(-6, -1), rng.uniform(-1, 1) * 10 ** rng.uniform(-5, 0)
+            b[4 * j:4 * j + 4] = qc - w, qc + w, sc - sw, sc + sw
+        mq, mv = 10 ** rng.uniform(-8, -4, 2), 10 ** rng.uniform(-6, -2, 2)
+        nq = P[L.P_NQ] + (mq if lag else np.zeros(2))
+        nv = P[L.P_NDQ] + (mv if lag else np.zeros(2))
+        ns = nv + kb * nq
+        V = [T._speed(P, *b[4 * j:4 * j + 4], j) + nv[j] for j in range(2)]
+        llo, lhi = T.braking_scale(P, b[0] - nq[0], b[1] + nq[0], b[4] - nq[1], b[5] + nq[1], *V)
+        if llo <= 0:
+            continue
+        w = (P[L.P_TACC1], P[L.P_TACC2])
+        A = [(llo * w[j], min(lhi, P[L.P_TLUP]) * w[j]) for j in range(2)]
+        al = [max(abs(T._smax(-c * (b[4 * j + 2] - ns[j]) / dt, *A[j])),
+                  abs(T._smin(-c * (b[4 * j + 3] + ns[j]) / dt, *A[j]))) for j in range(2)]
+        ok, *E = T.beta_disturbance(P, *al, max(V), *nq, *nv)
+        if not ok:
+            continue
+        okm, nql, nqh, nsl, nsh, _, _ = T.tube_map(P, i, *b[4 * i:4 * i + 4], ns[i], E[i], *A[i], mg,
+                                                   share * R[i], al[i])
+        ts = np.linspace(0.0, dt, 41)
+        for _ in range(paths):
+            q = b[4 * i + rng.integers(2)] if rng.random() < 0.3 else rng.uniform(*b[4 * i:4 * i + 2])
+            s = b[4 * i + 2 + rng.integers(2)] if rng.random() < 0.3 else rng.uniform(*b[4 * i + 2:4 * i + 4])
+            meas = s + rng.choice([-1.0, 1.0, rng.uniform(-1, 1)]) * ns[i]
+            Ai = rng.choice([A[i][0], A[i][1], rng.uniform(*A[i])])
+            a = min(max(-c * meas / dt, -Ai), Ai)
+            d = rng.choice([-1.0, 1.0]) * (E[i] - R[i] * max(al[i] - abs(a), 0.0))
+            v = s - kb * T.depth(P, q, i)
+            qt = q + v * ts + 0.5 * (a + d) * ts ** 2
+            s1 = v + (a + d) * dt + kb * T.depth(P, qt[-1], i)
+            tol = 1e-12
+            escapes += not (nql - tol <= qt[-1] <= nqh + tol and nsl - tol <= s1 <= nsh + tol)
+            escapes += okm and (qt.max() > qmax[i] - mg + tol or qt.min() < qmin[i] + mg - tol)
+    return escapes
+
+
+def test_the_map_holds_every_path_charged_at_its_own_command():
+    # the whole claim of tube_map's own-share pairing, on its own outputs: every path whose
+    # disturbance is the paired bound at its own command stays in the image box (and inside
+    # the limits where the map says so); charged at twice the share, paths escape
+    P = param_vector(PAPER_ARM, PAPER_HIGH, 0.001, GuardParams(param_uncertainty=0.1))
+    assert P[L.P_TOK] == 1.0
+    assert _map_escapes(P, 1.0, np.random.default_rng(5)) == 0
+    assert _map_escapes(P, 2.0, np.random.default_rng(5)) > 0
+
+
 @pytest.mark.parametrize("k", [2, 4, 5])
 def test_the_own_share_paired_with_a_smaller_command_still_bounds_it(k):
     # tube_map charges a corner commanded |a| ≤ al the box's bound less R (al − |a|): the
