@@ -293,6 +293,21 @@ def test_the_map_holds_every_path_charged_at_its_own_command():
     assert _map_escapes(P, 2.0, np.random.default_rng(5)) > 0
 
 
+def _disturbance_draws(P, lim, dt, rng, n):
+    """Random inputs of :func:`guard.tube.beta_disturbance` (braking commands, speed, input
+    errors) where it has a bound: ``(al, V, nq, nv, E, x)``, ``x`` the pointwise bound its
+    chord rests on."""
+    for _ in range(n):
+        al = rng.uniform(0, 1, 2) * np.array([P[L.P_TACC1], P[L.P_TACC2]])
+        V = rng.uniform(0, 1) * max(lim.v_max)
+        nq = P[L.P_NQ] + rng.uniform(0, 1, 2) * V * dt
+        nv = P[L.P_NDQ] + rng.uniform(0, 0.2, 2) * al * dt
+        ok, E1, E2 = T.beta_disturbance(P, al[0], al[1], V, nq[0], nq[1], nv[0], nv[1])
+        if ok:
+            _, x1, x2, _, _ = T.pointwise_disturbance(P, al[0], al[1], V, *nq, *nv)
+            yield al, V, nq, nv, np.array([E1, E2]), np.array([x1, x2])
+
+
 @pytest.mark.parametrize("k", [2, 4, 5])
 def test_the_own_share_paired_with_a_smaller_command_still_bounds_it(k):
     # tube_map charges a corner commanded |a| ≤ al the box's bound less R (al − |a|): the
@@ -305,16 +320,7 @@ def test_the_own_share_paired_with_a_smaller_command_still_bounds_it(k):
     assert np.all(R > 0)
     rng = np.random.default_rng(11)
     checked = over = 0
-    for _ in range(300):
-        al = rng.uniform(0, 1, 2) * np.array([P[L.P_TACC1], P[L.P_TACC2]])
-        V = rng.uniform(0, 1) * max(lim.v_max)
-        nq = P[L.P_NQ] + rng.uniform(0, 1, 2) * V * dt
-        nv = P[L.P_NDQ] + rng.uniform(0, 0.2, 2) * al * dt
-        ok, E1, E2 = T.beta_disturbance(P, al[0], al[1], V, nq[0], nq[1], nv[0], nv[1])
-        if not ok:
-            continue
-        _, x1, x2, _, _ = T.pointwise_disturbance(P, al[0], al[1], V, nq[0], nq[1], nv[0], nv[1])
-        E = np.array([E1, E2])
+    for al, V, nq, nv, E, (x1, x2) in _disturbance_draws(P, lim, dt, rng, 300):
         for i in range(2):
             a = al.copy()
             a[i] = rng.uniform(0, 1) * al[i]
@@ -336,23 +342,12 @@ def test_the_mean_in_step_disturbance_bounds_every_instant(k):
     rng = np.random.default_rng(7)
     t = np.linspace(0.0, dt, 401)
     checked = 0
-    for _ in range(150):
-        al = rng.uniform(0, 1, 2) * np.array([P[L.P_TACC1], P[L.P_TACC2]])
-        V = rng.uniform(0, 1) * max(lim.v_max)
-        nq = P[L.P_NQ] + rng.uniform(0, 1, 2) * V * dt
-        nv = P[L.P_NDQ] + rng.uniform(0, 0.2, 2) * al * dt
-        ok, E1, E2 = T.beta_disturbance(P, al[0], al[1], V, nq[0], nq[1], nv[0], nv[1])
-        if not ok:
-            continue
-        # the pointwise bound the chord rests on
-        _, x1, x2, _, _ = T.pointwise_disturbance(P, al[0], al[1], V, nq[0], nq[1], nv[0], nv[1])
-        x = np.array([x1, x2])
+    for al, V, nq, nv, E, x in _disturbance_draws(P, lim, dt, rng, 150):
         F = np.array([T._beta_bound(P, al[0], al[1], V, nq[0], nq[1], nv[0], nv[1], *x, ti)
                       for ti in t])
         assert np.all(np.diff(F, axis=0) >= -1e-12 * F.max())          # nondecreasing
         assert np.all(np.diff(F, 2, axis=0) >= -1e-9 * F.max())        # convex
         assert np.all(F[-1] <= x + 1e-15)                               # the bootstrap's x
-        E = np.array([E1, E2])
         for j in range(1, len(t)):
             seg = F[: j + 1]
             mean = np.trapezoid(seg, t[: j + 1], axis=0) / t[j]
