@@ -296,16 +296,16 @@ def accept(P, q1, q2, dq1, dq2, t1, t2, xj, bj, timing, strict=1.0):
     """
     if P[P_ROLLOUT] == 0.0:
         return exact_check(P, q1, q2, dq1, dq2, t1, t2) == 1
-    sl = P[P_MSLACK] if strict != 0.0 else 0.0
+    new = strict != 0.0
+    sl = P[P_MSLACK] if new else 0.0
     if _tube_on(P):
         # declared uncertainty with a verified tube: every path of every plant (§11)
-        return tube_accept(P, q1, q2, dq1, dq2, t1, t2, xj, timing, sl,
-                           TUBE_GROW if strict != 0.0 else 0.0)
+        return tube_accept(P, q1, q2, dq1, dq2, t1, t2, xj, timing, sl, TUBE_GROW if new else 0.0)
     # With declared uncertainty (§11) the step starts from the worst true state; a new
     # action's plan starts two measurement errors and STRICT_SHIFT one-step deviation bounds
     # further still (strict_shift), so that the next step's re-planned backup (from a
     # measurement one error off a true state the worst-case step bounds) is a milder case.
-    ks = STRICT_SHIFT if strict != 0.0 else 0.0
+    ks = STRICT_SHIFT if new else 0.0
     # lag 0: the torque applied at once, from the worst true state; lag 1: one step late,
     # from xj, the plan starting with bj. (A loop, not two calls with the constants 0 and 1:
     # numba compiles a function once per literal argument, and the rollout is the largest.)

@@ -47,7 +47,8 @@ from .layout import (P_A, P_B, P_BUF, P_D, P_TLUP, P_TCB, P_DT, P_G1, P_G2, P_HS
                      P_TMI22, P_TMQ, P_TMV, P_TOK, P_TR11, P_TR12, P_TR21, P_TR22, P_TS,
                      P_TSL, P_TMAX1, P_TMAX2, P_VMAX, P_VMAX1, P_VMAX2)
 
-__all__ = ["depth", "braking_scale", "tube_accel", "tube_torque", "tube_map", "plan_step", "tube_plan",
+__all__ = ["depth", "braking_scale", "tube_accel", "tube_torque", "tube_map", "map_inputs", "plan_step",
+           "tube_plan",
            "enclose_step", "tube_accept", "fill_tube", "KAPPAS"]
 
 #: Candidate values of the buffer's position feedback κ δt, strongest first; the build takes
@@ -305,12 +306,12 @@ def _speed(P, ql, qh, sl, sh, i):
     return max(abs(sh - kb * depth(P, ql, i)), abs(sl - kb * depth(P, qh, i)))
 
 
-@njit(cache=True)
-def plan_step(P, b, lag, mq1, mq2, mv1, mv2, mg):
-    """One step of both joints' boxes ``b`` (``ql1, qh1, sl1, sh1, ql2, qh2, sl2, sh2``,
-    updated in place). ``lag``: β_r's input is a measurement one step old, off the true state
-    by the noise plus the last step's motion ``(mq, mv)``. Returns ``(ok, mq1, mq2, mv1, mv2)``,
-    the motion over this step."""
+@njit(cache=True, inline="always")
+def map_inputs(P, b, lag, mq1, mq2, mv1, mv2):
+    """What :func:`tube_map` takes for each joint of the boxes ``b`` (as in
+    :func:`plan_step`): ``(ok, ns1, ns2, A1l, A1h, A2l, A2h, al1, al2, E1, E2)``, β_r's input
+    error in ``s``, its braking box, the largest command in the box and the disturbance
+    bound there; ``ok`` False when the box cannot brake or the bound does not close."""
     dt = P[P_DT]
     c = P[P_TCB]
     kb = P[P_KBUF] / dt
@@ -324,14 +325,25 @@ def plan_step(P, b, lag, mq1, mq2, mv1, mv2, mg):
     V1 = _speed(P, b[0], b[1], b[2], b[3], 0) + nv1
     V2 = _speed(P, b[4], b[5], b[6], b[7], 1) + nv2
     llo, lhi = braking_scale(P, b[0] - nq1, b[1] + nq1, b[4] - nq2, b[5] + nq2, V1, V2)
-    if llo <= 0.0:
-        return False, 0.0, 0.0, 0.0, 0.0
     lhi = min(lhi, P[P_TLUP])
     A1l, A1h = llo * P[P_TACC1], lhi * P[P_TACC1]
     A2l, A2h = llo * P[P_TACC2], lhi * P[P_TACC2]
     al1 = max(abs(_smax(-c * (b[2] - ns1) / dt, A1l, A1h)), abs(_smin(-c * (b[3] + ns1) / dt, A1l, A1h)))
     al2 = max(abs(_smax(-c * (b[6] - ns2) / dt, A2l, A2h)), abs(_smin(-c * (b[7] + ns2) / dt, A2l, A2h)))
-    dok, E1, E2 = beta_disturbance(P, al1, al2, max(V1, V2), nq1, nq2, nv1, nv2)
+    dok = False
+    E1 = E2 = 0.0
+    if llo > 0.0:
+        dok, E1, E2 = beta_disturbance(P, al1, al2, max(V1, V2), nq1, nq2, nv1, nv2)
+    return dok, ns1, ns2, A1l, A1h, A2l, A2h, al1, al2, E1, E2
+
+
+@njit(cache=True)
+def plan_step(P, b, lag, mq1, mq2, mv1, mv2, mg):
+    """One step of both joints' boxes ``b`` (``ql1, qh1, sl1, sh1, ql2, qh2, sl2, sh2``,
+    updated in place). ``lag``: β_r's input is a measurement one step old, off the true state
+    by the noise plus the last step's motion ``(mq, mv)``. Returns ``(ok, mq1, mq2, mv1, mv2)``,
+    the motion over this step."""
+    dok, ns1, ns2, A1l, A1h, A2l, A2h, al1, al2, E1, E2 = map_inputs(P, b, lag, mq1, mq2, mv1, mv2)
     if not dok:
         return False, 0.0, 0.0, 0.0, 0.0
     # a loop over the joints, not two calls with the constants 0 and 1 (numba compiles a

@@ -250,20 +250,11 @@ def _map_escapes(P, share, rng, boxes=200, paths=100):
             sw, sc = 10 ** rng.uniform(-6, -1), rng.uniform(-1, 1) * 10 ** rng.uniform(-5, 0)
             b[4 * j:4 * j + 4] = qc - w, qc + w, sc - sw, sc + sw
         mq, mv = 10 ** rng.uniform(-8, -4, 2), 10 ** rng.uniform(-6, -2, 2)
-        nq = P[L.P_NQ] + (mq if lag else np.zeros(2))
-        nv = P[L.P_NDQ] + (mv if lag else np.zeros(2))
-        ns = nv + kb * nq
-        V = [T._speed(P, *b[4 * j:4 * j + 4], j) + nv[j] for j in range(2)]
-        llo, lhi = T.braking_scale(P, b[0] - nq[0], b[1] + nq[0], b[4] - nq[1], b[5] + nq[1], *V)
-        if llo <= 0:
-            continue
-        w = (P[L.P_TACC1], P[L.P_TACC2])
-        A = [(llo * w[j], min(lhi, P[L.P_TLUP]) * w[j]) for j in range(2)]
-        al = [max(abs(T._smax(-c * (b[4 * j + 2] - ns[j]) / dt, *A[j])),
-                  abs(T._smin(-c * (b[4 * j + 3] + ns[j]) / dt, *A[j]))) for j in range(2)]
-        ok, *E = T.beta_disturbance(P, *al, max(V), *nq, *nv)
+        # what plan_step hands tube_map: input error, braking box, largest command, bound
+        ok, *x = T.map_inputs(P, b, lag, *mq, *mv)
         if not ok:
             continue
+        ns, A, al, E = x[0:2], (x[2:4], x[4:6]), x[6:8], x[8:10]
         okm, nql, nqh, nsl, nsh, _, _ = T.tube_map(P, i, *b[4 * i:4 * i + 4], ns[i], E[i], *A[i], mg,
                                                    share * R[i], al[i])
         ts = np.linspace(0.0, dt, 41)
