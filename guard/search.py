@@ -721,10 +721,15 @@ def guard_kernel(P, q1, q2, dq1, dq2, tn1, tn2, qn1, qn2, pu1, pu2, timing, chai
         return (_clip(bt1, -P[P_TMAX1], P[P_TMAX1]), _clip(bt2, -P[P_TMAX2], P[P_TMAX2]),
                 MODE_RESCHEDULED, boxes, bw1, bw2)
     # Fallback (mode 2): no torque is certified now. With a verified tube β_r continues the
-    # plan the last certified step covered; with no such plan (a start outside the tube's
-    # set), or no tube, the least overshoot the plans predict.
+    # plan the last certified step covered. Otherwise, with something declared, β at the
+    # measurement: the plan the last certified step checked from its worst-case next state.
+    # Ranking three plans on the worst-case plant (the exact model's fallback, below) picked
+    # torques that pushed a joint on toward its limit: with it 10 of 19 recorded violators
+    # and 8 of 100 arms of a fresh sweep violated, with β 2 and 4 (docs/design.md §11).
     if _tube_on(P) and chained:
         t1, t2 = tube_torque(P, q1, q2, dq1, dq2)
+    elif P[P_ROBUST] != 0.0:
+        t1, t2 = backup_torque(P, q1, q2, dq1, dq2)
     else:
         t1, t2 = fallback_torque(P, q1, q2, dq1, dq2)
     return t1, t2, MODE_FALLBACK, boxes, 0.0, 0.0

@@ -221,6 +221,28 @@ def test_a_drifting_plan_ends_only_where_the_braking_is_efficient():
     assert ok and steps < 300
 
 
+def test_mode_2_on_the_rollout_is_beta_at_the_measurement():
+    """Where nothing is certified on the worst-case rollout, the guard outputs β at the
+    measured state, not the least-overshoot ranking of the exact model's fallback."""
+    from guard import Reference, State
+    from guard.backup import backup_torque, fallback_torque
+    sc = _violator("random-220-79")
+    g = IntervalGuard(sc.model, sc.limits, sc.dt, GuardParams(param_uncertainty=0.1))
+    x = (float(sc.q0[0]), float(sc.q0[1]), 0.0, 0.0)
+    cmd = g.step(State(np.array(x[:2]), np.zeros(2)),
+                 Reference(np.array([-1.04843, -0.401114]), np.zeros(2), np.zeros(2)))
+    assert cmd.mode == Mode.FALLBACK
+    assert np.array_equal(cmd.tau, backup_torque(g.P, *x))
+    # moving toward joint 2's upper limit: the ranking and β differ there
+    x = (0.3, 0.9, 1.0, 2.0)
+    assert not np.allclose(fallback_torque(g.P, *x), backup_torque(g.P, *x))
+    g.reset()
+    cmd = g.step(State(np.array(x[:2]), np.array(x[2:])),
+                 Reference(np.array([-1.04843, -0.401114]), np.zeros(2), np.zeros(2)))
+    assert cmd.mode == Mode.FALLBACK
+    assert np.array_equal(cmd.tau, backup_torque(g.P, *x))
+
+
 def test_certified_region_shrinks_as_the_declared_uncertainty_grows():
     from bench.phase import certified_region
     r = certified_region(PAPER_ARM, PAPER_HIGH, (0.0, 0.02, 0.05), n_e=12, n_v=12)
@@ -245,11 +267,27 @@ def _violator(name):
                    "admits no tube on this arm, and the worst-case rollout it falls back on "
                    "violates here; strict, so that a change shows up here and the record is "
                    "updated")
-@pytest.mark.parametrize("name", ["random-201-23", "random-201-15", "random-206-6",
-                                  "random-215-87"])
+@pytest.mark.parametrize("name", ["random-220-79", "attack-9-0", "random-221-33"])
 def test_known_robust_violations_are_still_open(name):
     from bench.runner import run
     assert run(_violator(name), "interval").metrics.max_violation_rad == 0.0
+
+
+@pytest.mark.parametrize("name", ["random-201-23", "random-201-15", "random-206-6",
+                                  "random-215-87", "random-220-59"])
+def test_rollout_violators_stay_inside_once_mode_2_continues_the_plan(name):
+    """Recorded violators of the worst-case rollout (no tube on their arms) that violated
+    while mode 2 ranked three plans on the worst-case plant: with β at the measurement (the
+    plan the last certified step checked) they stay inside. Not proven; a change that brings
+    one back shows up here."""
+    from bench.methods import make_method
+    from bench.runner import method_options, run
+    sc = _violator(name)
+    g = make_method("interval", sc.model, sc.limits, sc.dt, **method_options(sc, "interval", None))
+    assert g.certificate == "worst-case rollout"
+    m = run(sc, "interval").metrics
+    assert m.max_violation_rad == 0.0
+    assert m.fallbacks > 0
 
 
 def test_a_start_outside_the_tube_brakes_with_the_coupled_fallback():
