@@ -228,17 +228,16 @@ def test_mode_2_on_the_rollout_is_beta_at_the_measurement():
     from guard.backup import backup_torque, fallback_torque
     sc = _violator("random-220-79")
     g = IntervalGuard(sc.model, sc.limits, sc.dt, GuardParams(param_uncertainty=0.1))
+    ref = Reference(np.array([-1.04843, -0.401114]), np.zeros(2), np.zeros(2))  # its first step
     x = (float(sc.q0[0]), float(sc.q0[1]), 0.0, 0.0)
-    cmd = g.step(State(np.array(x[:2]), np.zeros(2)),
-                 Reference(np.array([-1.04843, -0.401114]), np.zeros(2), np.zeros(2)))
+    cmd = g.step(State(np.array(x[:2]), np.zeros(2)), ref)
     assert cmd.mode == Mode.FALLBACK
     assert np.array_equal(cmd.tau, backup_torque(g.P, *x))
     # moving toward joint 2's upper limit: the ranking and β differ there
     x = (0.3, 0.9, 1.0, 2.0)
     assert not np.allclose(fallback_torque(g.P, *x), backup_torque(g.P, *x))
     g.reset()
-    cmd = g.step(State(np.array(x[:2]), np.array(x[2:])),
-                 Reference(np.array([-1.04843, -0.401114]), np.zeros(2), np.zeros(2)))
+    cmd = g.step(State(np.array(x[:2]), np.array(x[2:])), ref)
     assert cmd.mode == Mode.FALLBACK
     assert np.array_equal(cmd.tau, backup_torque(g.P, *x))
 
