@@ -602,7 +602,7 @@ def toward_goal(P, s, wt1, wt2, goal, xj, bj, timing):
     """Line search between the backup torque (certified through the previous step's plan)
     and the goal torque: the most of the goal the plan allows, then each joint pushed on
     alone when one is blocked. ``goal`` is :func:`goal_torque`'s result, already tried and
-    refused by the caller, so the search starts halfway.
+    refused by the caller; the search tries the smallest step first, then bisects.
 
     Returns ``(have, t1, t2, w1, w2, objective, boxes)``; ``have`` is False only when the
     backup torque itself is not certified.
@@ -612,15 +612,24 @@ def toward_goal(P, s, wt1, wt2, goal, xj, bj, timing):
     if not _accept_at(P, s, ub1, ub2, xj, bj, timing, 0.0):
         return False, 0.0, 0.0, 0.0, 0.0, np.inf, boxes
     g1, g2, ga1, ga2 = goal
+    n = int(P[P_LSITER])
+    # The smallest step first: in most of these steps the plan from the backup's next state
+    # is the last that stops in time, and every step toward the goal fails (paper-low at
+    # 1 ms: 226 of 251 such steps). Found at once, those cost one candidate, not n - 1.
+    x0 = 0.5 ** (n - 1)
     slo = 0.0
-    shi = 1.0
-    for _ in range(1, int(P[P_LSITER])):
-        x = 0.5 * (slo + shi)
-        boxes += 1
-        if _accept_at(P, s, ub1 + x * (g1 - ub1), ub2 + x * (g2 - ub2), xj, bj, timing):
-            slo = x
-        else:
-            shi = x
+    shi = x0
+    boxes += 1
+    if _accept_at(P, s, ub1 + x0 * (g1 - ub1), ub2 + x0 * (g2 - ub2), xj, bj, timing):
+        slo = x0
+        shi = 1.0
+        for _ in range(1, n):
+            x = 0.5 * (slo + shi)
+            boxes += 1
+            if _accept_at(P, s, ub1 + x * (g1 - ub1), ub2 + x * (g2 - ub2), xj, bj, timing):
+                slo = x
+            else:
+                shi = x
     t1 = ub1 + slo * (g1 - ub1)
     t2 = ub2 + slo * (g2 - ub2)
     if slo < 1.0:
@@ -737,8 +746,9 @@ def guard_kernel(P, q1, q2, dq1, dq2, tn1, tn2, qn1, qn2, pu1, pu2, timing, chai
 
 @njit(cache=True)
 def _coordinate_push(P, s, t1, t2, ga1, ga2, xj, bj, timing):
-    """From a certified torque ``t``, bisect each joint's acceleration toward the goal's
-    (``ga``), the other joint's acceleration held; only realizable, certified points are
+    """From a certified torque ``t``, move each joint's acceleration toward the goal's
+    (``ga``), the other joint's acceleration held: a quarter of the way first (a joint that
+    cannot is left), then the goal, then bisection; only realizable, certified points are
     taken. Returns ``(t1, t2, candidates tried)``."""
     boxes = 0
     tm1 = P[P_TMAX1]
@@ -753,8 +763,15 @@ def _coordinate_push(P, s, t1, t2, ga1, ga2, xj, bj, timing):
             continue
         lo = cur
         hi = goal
-        for it in range(int(P[P_LSITER]) - 2):
-            c = goal if it == 0 else 0.5 * (lo + hi)
+        # the nearest step first (as in toward_goal): a joint that cannot move a quarter
+        # of the way toward its goal is left where it is after one candidate
+        for it in range(int(P[P_LSITER]) - 1):
+            if it == 0:
+                c = cur + 0.25 * (goal - cur)
+            elif it == 1:
+                c = goal
+            else:
+                c = 0.5 * (lo + hi)
             b1 = c if i == 0 else a1
             b2 = c if i == 1 else a2
             u1 = s.m11 * b1 + s.m12 * b2 + s.h1
@@ -764,9 +781,11 @@ def _coordinate_push(P, s, t1, t2, ga1, ga2, xj, bj, timing):
             if ok and _accept_at(P, s, u1, u2, xj, bj, timing):
                 lo = c
                 b1t, b2t = u1, u2
-                if it == 0:
+                if it == 1:
                     break
             else:
+                if it == 0:
+                    break
                 hi = c
         a1, a2 = solve2(s.m11, s.m12, s.m22, b1t - s.h1, b2t - s.h2)
     return b1t, b2t, boxes
