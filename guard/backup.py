@@ -23,7 +23,8 @@ import math
 import numpy as np
 from numba import njit
 
-from .dynamics import bias, coarse_step_from, local_accel_from, mass_matrix, solve2
+from .dynamics import (bias, bias_sc, coarse_step_sc, local_accel_from, mass_matrix,
+                       mass_matrix_c, solve2)
 from .layout import (P_AMAX, P_B, P_BUF, P_CBRAKE, P_DG1, P_DG2, P_DT, P_G1, P_G2, P_HSTEPS,
                      P_KP, P_KV, P_MGRID, P_MSTOP, P_NCOARSE, P_NDQ, P_NQ, P_NSUB, P_QMAX,
                      P_QMAX1, P_QMAX2, P_QMIN, P_QMIN1, P_QMIN2, P_ROBUST, P_TMAX1, P_TMAX2,
@@ -158,22 +159,29 @@ def backup_accel(P, q1, q2, v1, v2):
 @njit(cache=True, inline="always")
 def _backup_accel_mh(P, q1, q2, v1, v2):
     """:func:`backup_accel` and the inertia and bias it evaluated at the state: ``(a1, a2,
-    m11, m12, m22, h1, h2)``, which the rollout's step reuses (each costs a cosine or
-    three)."""
+    m11, m12, m22, h1, h2)``, which the rollout's step reuses."""
+    return _backup_accel_sc(P, q1, q2, v1, v2, math.sin(q1), math.cos(q1), math.sin(q2),
+                            math.cos(q2))
+
+
+@njit(cache=True, inline="always")
+def _backup_accel_sc(P, q1, q2, v1, v2, s1, c1, s2, c2):
+    """:func:`_backup_accel_mh` given the sines and cosines of the joint angles, which the
+    rollout's step passes on to its integration (four library calls per plan step)."""
     tgt = _braking_target(P, q1, q2, v1, v2)
     blo = (min(tgt[0], 0.0), min(tgt[1], 0.0))
     bhi = (max(tgt[0], 0.0), max(tgt[1], 0.0))
-    m11, m12, m22 = mass_matrix(P, q2)
+    m11, m12, m22 = mass_matrix_c(P, c2)
     # Most plan steps brake both joints fully: when the target itself is realizable it is
     # the optimum (no penalty, and every point of B has a lesser reward), which the
     # enumeration below would also return (up to its 1e-12 tie tolerance), at a quarter of
     # its cost.
-    c1 = blo[0] if tgt[0] <= 0.0 else bhi[0]
-    c2 = blo[1] if tgt[1] <= 0.0 else bhi[1]
-    h1, h2 = bias(P, q1, q2, v1, v2)
-    if (abs(m11 * c1 + m12 * c2 + h1) <= P[P_TMAX1] * (1.0 + 1e-12)
-            and abs(m12 * c1 + m22 * c2 + h2) <= P[P_TMAX2] * (1.0 + 1e-12)):
-        return c1, c2, m11, m12, m22, h1, h2
+    b1 = blo[0] if tgt[0] <= 0.0 else bhi[0]
+    b2 = blo[1] if tgt[1] <= 0.0 else bhi[1]
+    h1, h2 = bias_sc(P, s1, c1, s2, c2, v1, v2)
+    if (abs(m11 * b1 + m12 * b2 + h1) <= P[P_TMAX1] * (1.0 + 1e-12)
+            and abs(m12 * b1 + m22 * b2 + h2) <= P[P_TMAX2] * (1.0 + 1e-12)):
+        return b1, b2, m11, m12, m22, h1, h2
     s1, s2 = accel_scales(m11, m12, m22, P[P_TMAX1], P[P_TMAX2])
     wlo, whi = limit_weights(P, q1, q2, v1, v2, s1, s2)
     # Where the coupled limits cannot brake both joints fully, the joint whose stop needs
@@ -242,8 +250,9 @@ def _torque_mh(P, m11, m12, m22, h1, h2, a1, a2):
 def backup_torque(P, q1, q2, v1, v2):
     """Torque [N·m] of the braking policy ``β`` (within the limits by construction, clipped
     against rounding)."""
-    a1, a2 = backup_accel(P, q1, q2, v1, v2)
-    return _torque_of(P, q1, q2, v1, v2, a1, a2)
+    # the inertia and bias β evaluated: the torque is then the rollout's first, to the bit
+    a1, a2, m11, m12, m22, h1, h2 = _backup_accel_mh(P, q1, q2, v1, v2)
+    return _torque_mh(P, m11, m12, m22, h1, h2, a1, a2)
 
 
 @njit(cache=True, inline="always")
@@ -455,7 +464,11 @@ def rollout(P, q1, q2, v1, v2, lag, p1, p2, slack=0.0):
             vm = max(abs(v1), abs(v2))
             if vm <= vtail and tail_holds(P, q1, q2, vm):
                 return True, j
-        a1, a2, m11, m12, m22, h1, h2 = _backup_accel_mh(P, q1, q2, v1, v2)
+        s1 = math.sin(q1)
+        c1 = math.cos(q1)
+        s2 = math.sin(q2)
+        c2 = math.cos(q2)
+        a1, a2, m11, m12, m22, h1, h2 = _backup_accel_sc(P, q1, q2, v1, v2, s1, c1, s2, c2)
         rest, d1, d2 = settled(P, q1, q2, v1, v2, a1, a2)
         if rest and (lag == 0 or rest_prev) and holds(P, q1, q2, d1, d2):
             return True, j
@@ -479,8 +492,8 @@ def rollout(P, q1, q2, v1, v2, lag, p1, p2, slack=0.0):
             d1, d2 = worst_push(P, q1, q2, v1, v2, t1, t2, True)
         # the model's acceleration under t, as forward() computes it (same M and h)
         f1, f2 = solve2(m11, m12, m22, t1 - h1, t2 - h2)
-        c = coarse_step_from(P, q1, q2, v1, v2, t1, t2, P[P_DT], int(P[P_NCOARSE]),
-                             int(P[P_NSUB]), P[P_AMAX], d1, d2, f1, f2)
+        c = coarse_step_sc(P, q1, q2, v1, v2, t1, t2, P[P_DT], int(P[P_NCOARSE]),
+                           int(P[P_NSUB]), P[P_AMAX], d1, d2, f1, f2, s1, c1, s2, c2)
         z = c[:8]
         if c[8] and not _inside(P, z, mg):
             z = worst_step(P, q1, q2, v1, v2, t1, t2, True)

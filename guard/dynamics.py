@@ -22,8 +22,13 @@ __all__ = ["TwoLinkArm", "mass_matrix", "bias", "forward", "inverse", "zoh_step"
 @njit(cache=True, inline="always")
 def mass_matrix(m, q2):
     """Inertia matrix entries ``(M11, M12, M22)`` at joint-2 angle ``q2``."""
-    c = math.cos(q2)
-    return m[P_A] + 2.0 * m[P_B] * c, m[P_D] + m[P_B] * c, m[P_D]
+    return mass_matrix_c(m, math.cos(q2))
+
+
+@njit(cache=True, inline="always")
+def mass_matrix_c(m, c2):
+    """:func:`mass_matrix` from ``c2 = cos q2``."""
+    return m[P_A] + 2.0 * m[P_B] * c2, m[P_D] + m[P_B] * c2, m[P_D]
 
 
 @njit(cache=True, inline="always")
@@ -33,6 +38,15 @@ def bias(m, q1, q2, dq1, dq2):
     c12 = math.cos(q1 + q2)
     h1 = -m[P_B] * s * (2.0 * dq1 * dq2 + dq2 * dq2) + m[P_G1] * math.cos(q1) + m[P_G2] * c12
     h2 = m[P_B] * s * dq1 * dq1 + m[P_G2] * c12
+    return h1, h2
+
+
+@njit(cache=True, inline="always")
+def bias_sc(m, s1, c1, s2, c2, dq1, dq2):
+    """:func:`bias` from the sines and cosines of the joint angles."""
+    c12 = c1 * c2 - s1 * s2
+    h1 = -m[P_B] * s2 * (2.0 * dq1 * dq2 + dq2 * dq2) + m[P_G1] * c1 + m[P_G2] * c12
+    h2 = m[P_B] * s2 * dq1 * dq1 + m[P_G2] * c12
     return h1, h2
 
 
@@ -72,31 +86,77 @@ def zoh_step(m, q1, q2, dq1, dq2, t1, t2, dt, nsub):
 def _rk4(m, q1, q2, dq1, dq2, t1, t2, h, d1, d2):
     """One RK4 sub-step of length ``h`` under the held torque, ``d`` added to the
     acceleration; returns the new ``(q1, q2, dq1, dq2)``."""
-    a1, a2 = forward(m, q1, q2, dq1, dq2, t1, t2)
-    return _rk4_from(m, q1, q2, dq1, dq2, t1, t2, h, d1, d2, a1, a2)
+    s1 = math.sin(q1)
+    c1 = math.cos(q1)
+    s2 = math.sin(q2)
+    c2 = math.cos(q2)
+    a1, a2 = _forward_sc(m, s1, c1, s2, c2, dq1, dq2, t1, t2)
+    return _rk4_sc(m, q1, q2, dq1, dq2, t1, t2, h, d1, d2, a1, a2, s1, c1, s2, c2)
+
+
+#: Largest angle step [rad] whose sine and cosine :func:`_turn` takes from its series.
+_TURN_MAX = 0.03
+
+
+@njit(cache=True, inline="always")
+def _turn(x, s, c, e):
+    """``(sin, cos)`` of ``x + e`` from ``s = sin x``, ``c = cos x``.
+
+    An RK4 stage sits a fraction of a sub-step from its start, so ``|e|`` is a few mrad:
+    the angle-addition formula with the series of ``sin e`` and ``cos e`` to the terms of
+    order 7 and 8 is exact to far below a rounding of ``s`` or ``c`` (the first term left
+    out is ``< 0.03⁹/9! < 1e-19``), at a fraction of the cost of two library calls. Larger
+    steps call the library."""
+    if abs(e) > _TURN_MAX:
+        return math.sin(x + e), math.cos(x + e)
+    e2 = e * e
+    se = e * (1.0 - e2 / 6.0 * (1.0 - e2 / 20.0 * (1.0 - e2 / 42.0)))
+    ce = 1.0 - e2 / 2.0 * (1.0 - e2 / 12.0 * (1.0 - e2 / 30.0 * (1.0 - e2 / 56.0)))
+    return s * ce + c * se, c * ce - s * se
+
+
+@njit(cache=True, inline="always")
+def _forward_sc(m, s1, c1, s2, c2, dq1, dq2, t1, t2):
+    """:func:`forward` from the sines and cosines of the joint angles."""
+    m11, m12, m22 = mass_matrix_c(m, c2)
+    h1, h2 = bias_sc(m, s1, c1, s2, c2, dq1, dq2)
+    return solve2(m11, m12, m22, t1 - h1, t2 - h2)
+
+
+@njit(cache=True, inline="always")
+def _stage(m, q1, q2, s1, c1, s2, c2, e1, e2, v1, v2, t1, t2, d1, d2):
+    """The acceleration (``d`` added) at the stage ``(q + e, v)`` of an RK4 sub-step."""
+    u1, w1 = _turn(q1, s1, c1, e1)
+    u2, w2 = _turn(q2, s2, c2, e2)
+    a1, a2 = _forward_sc(m, u1, w1, u2, w2, v1, v2, t1, t2)
+    return a1 + d1, a2 + d2
 
 
 @njit(cache=True, inline="always")
 def _rk4_from(m, q1, q2, dq1, dq2, t1, t2, h, d1, d2, a1, a2):
     """:func:`_rk4` given the model's acceleration ``a`` at the start (``forward``'s, without
     ``d``): a caller that has it (the rollout, the position bound) saves one evaluation of
-    the dynamics of the four, with the same result to the bit."""
+    the dynamics of the four."""
+    return _rk4_sc(m, q1, q2, dq1, dq2, t1, t2, h, d1, d2, a1, a2, math.sin(q1),
+                   math.cos(q1), math.sin(q2), math.cos(q2))
+
+
+@njit(cache=True, inline="always")
+def _rk4_sc(m, q1, q2, dq1, dq2, t1, t2, h, d1, d2, a1, a2, s1, c1, s2, c2):
+    """:func:`_rk4_from` given the sines and cosines at the start: the three later stages
+    take theirs from them (:func:`_turn`): four library calls per sub-step, where each
+    stage's own evaluation of the dynamics made four."""
     a1 += d1
     a2 += d2
     k1q1, k1q2, k1v1, k1v2 = dq1, dq2, a1, a2
-    a1, a2 = forward(m, q1 + 0.5 * h * k1q1, q2 + 0.5 * h * k1q2,
-                     dq1 + 0.5 * h * k1v1, dq2 + 0.5 * h * k1v2, t1, t2)
-    a1 += d1
-    a2 += d2
+    a1, a2 = _stage(m, q1, q2, s1, c1, s2, c2, 0.5 * h * k1q1, 0.5 * h * k1q2,
+                    dq1 + 0.5 * h * k1v1, dq2 + 0.5 * h * k1v2, t1, t2, d1, d2)
     k2q1, k2q2, k2v1, k2v2 = dq1 + 0.5 * h * k1v1, dq2 + 0.5 * h * k1v2, a1, a2
-    a1, a2 = forward(m, q1 + 0.5 * h * k2q1, q2 + 0.5 * h * k2q2,
-                     dq1 + 0.5 * h * k2v1, dq2 + 0.5 * h * k2v2, t1, t2)
-    a1 += d1
-    a2 += d2
+    a1, a2 = _stage(m, q1, q2, s1, c1, s2, c2, 0.5 * h * k2q1, 0.5 * h * k2q2,
+                    dq1 + 0.5 * h * k2v1, dq2 + 0.5 * h * k2v2, t1, t2, d1, d2)
     k3q1, k3q2, k3v1, k3v2 = dq1 + 0.5 * h * k2v1, dq2 + 0.5 * h * k2v2, a1, a2
-    a1, a2 = forward(m, q1 + h * k3q1, q2 + h * k3q2, dq1 + h * k3v1, dq2 + h * k3v2, t1, t2)
-    a1 += d1
-    a2 += d2
+    a1, a2 = _stage(m, q1, q2, s1, c1, s2, c2, h * k3q1, h * k3q2, dq1 + h * k3v1,
+                    dq2 + h * k3v2, t1, t2, d1, d2)
     k4q1, k4q2, k4v1, k4v2 = dq1 + h * k3v1, dq2 + h * k3v2, a1, a2
     return (q1 + h / 6.0 * (k1q1 + 2 * k2q1 + 2 * k3q1 + k4q1),
             q2 + h / 6.0 * (k1q2 + 2 * k2q2 + 2 * k3q2 + k4q2),
@@ -191,8 +251,16 @@ def coarse_step(m, q1, q2, dq1, dq2, t1, t2, dt, ncoarse, nsub, amax, d1=0.0, d2
 def coarse_step_from(m, q1, q2, dq1, dq2, t1, t2, dt, ncoarse, nsub, amax, d1, d2, a1, a2):
     """:func:`coarse_step` given the model's acceleration ``a`` [rad/s²] under ``t`` at the
     start: each sub-step's one evaluation at its start serves both the position bound and
-    RK4's first stage (5 evaluations of the dynamics per sub-step, not 6; the same result to
-    the bit)."""
+    RK4's first stage (the same result to the bit)."""
+    return coarse_step_sc(m, q1, q2, dq1, dq2, t1, t2, dt, ncoarse, nsub, amax, d1, d2, a1, a2,
+                          math.sin(q1), math.cos(q1), math.sin(q2), math.cos(q2))
+
+
+@njit(cache=True)
+def coarse_step_sc(m, q1, q2, dq1, dq2, t1, t2, dt, ncoarse, nsub, amax, d1, d2, a1, a2,
+                   s1, c1, s2, c2):
+    """:func:`coarse_step_from` given also the sines and cosines of the start's angles
+    (the rollout's step has them from β)."""
     H = dt / ncoarse
     hf = dt / nsub
     # what the plan margin holds (the fine grid's reversal bound); |q̈ + d| ≤ amax + |d|
@@ -204,9 +272,13 @@ def coarse_step_from(m, q1, q2, dq1, dq2, t1, t2, dt, ncoarse, nsub, amax, d1, d
     pad2 = 0.0
     for k in range(ncoarse):
         if k > 0:
-            a1, a2 = forward(m, q1, q2, dq1, dq2, t1, t2)
+            s1 = math.sin(q1)
+            c1 = math.cos(q1)
+            s2 = math.sin(q2)
+            c2 = math.cos(q2)
+            a1, a2 = _forward_sc(m, s1, c1, s2, c2, dq1, dq2, t1, t2)
         A1, A2 = local_accel_from(m, q1, q2, dq1, dq2, H, amax, d1, d2, a1, a2)
-        n1, n2, w1, w2 = _rk4_from(m, q1, q2, dq1, dq2, t1, t2, H, d1, d2, a1, a2)
+        n1, n2, w1, w2 = _rk4_sc(m, q1, q2, dq1, dq2, t1, t2, H, d1, d2, a1, a2, s1, c1, s2, c2)
         if not _monotone(dq1, w1, A1 * H):
             pad1 = max(pad1, A1 * H * H / 8.0 - base)
         if not _monotone(dq2, w2, A2 * H):

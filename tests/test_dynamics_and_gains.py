@@ -71,3 +71,45 @@ def test_under_and_over_damping_detected():
     assert not over.critically_damped and math.isclose(over.damping_ratio, 1.5, rel_tol=1e-9)
     with pytest.raises(ValueError, match="kp"):
         critical_kv(-1.0)
+
+
+def test_turned_sines_match_fifty_digit_values():
+    """An RK4 stage takes its sines and cosines from the sub-step's start by the angle
+    addition and a series (``guard.dynamics._turn``): within a few roundings of the values
+    at 50 digits, for steps up to and past the series' range."""
+    import mpmath
+    from guard.dynamics import _TURN_MAX, _turn
+    mpmath.mp.dps = 50
+    rng = np.random.default_rng(3)
+    for x, e in zip(rng.uniform(-7.0, 7.0, 400),
+                    np.concatenate([rng.uniform(-_TURN_MAX, _TURN_MAX, 300),
+                                    rng.uniform(-0.5, 0.5, 100)])):
+        s, c = _turn(float(x), math.sin(x), math.cos(x), float(e))
+        xe = mpmath.mpf(float(x)) + mpmath.mpf(float(e))
+        assert abs(s - float(mpmath.sin(xe))) <= 4 * np.spacing(1.0)
+        assert abs(c - float(mpmath.cos(xe))) <= 4 * np.spacing(1.0)
+
+
+def test_integration_from_shared_sines_is_the_direct_one():
+    """The held step integrated with the stages' sines turned from the start
+    (``zoh_step``) differs from RK4 evaluating every stage directly by roundings only."""
+    from guard.dynamics import forward
+    arm = ArmParams(m1=2.0, m2=1.5, l1=0.5, l2=0.4, g=9.81)
+    m = arm.model_vector()
+    rng = np.random.default_rng(4)
+    for _ in range(200):
+        q = rng.uniform(-3, 3, 2)
+        v = rng.uniform(-4, 4, 2)
+        t = rng.uniform(-30, 30, 2)
+        h = float(rng.choice([1e-4, 2.5e-4, 1e-3, 5e-3]))
+        y = np.array([*q, *v])
+
+        def f(y):
+            return np.array([y[2], y[3], *forward(m, *y, *t)])
+        k1 = f(y)
+        k2 = f(y + 0.5 * h * k1)
+        k3 = f(y + 0.5 * h * k2)
+        k4 = f(y + h * k3)
+        direct = y + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+        got = np.array(zoh_step(m, *q, *v, *t, h, 1)[:4])
+        assert np.allclose(got, direct, rtol=0.0, atol=1e-13 * (1.0 + np.abs(direct).max()))
