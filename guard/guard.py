@@ -268,7 +268,9 @@ def rollout_substeps(P) -> int:
 def _rollout_substeps(key) -> int:
     """RK4 sub-steps of a rollout step: the fewest, of sub-steps of at most 1 ms down to the
     fine grid's, whose measured difference to the fine grid (:func:`guard.dynamics.coarse_error`)
-    is within :data:`COARSE_TOLERANCE` (the fine grid's count when none is). The fine grid
+    is within :data:`COARSE_TOLERANCE` (the fine grid's count when none is), tried in steps
+    of a quarter (RK4's error falls like the fourth power of the count, so a quarter more
+    divides it by 2.4; doubling overshot: 20 sub-steps at 10 ms where 13 pass). The fine grid
     still bounds the positions (:func:`guard.dynamics.coarse_step`, docs/design.md §4.3)."""
     m = np.array(key[:5])
     qlo1, qhi1, qlo2, qhi2, vm1, vm2, tm1, tm2, dt, nsub = key[5:]
@@ -278,7 +280,7 @@ def _rollout_substeps(key) -> int:
         eq, ev = coarse_error(m, qlo1, qhi1, qlo2, qhi2, vm1, vm2, tm1, tm2, dt, nc, nsub)
         if eq + ev * 1.0 <= COARSE_TOLERANCE:   # 1.0: one second of plan [s]
             return nc
-        nc *= 2
+        nc = max(nc + 1, math.ceil(1.25 * nc))
     return nsub
 
 
