@@ -613,6 +613,41 @@ def _terminal_set(P, lag):
     return ok, S1, S2, mq1, mq2, mv1, mv2
 
 
+@njit(cache=True)
+def _widest_terminal_set(P, lag, S1, S2, mq1, mq2, mv1, mv2):
+    """The widest terminal set, of the least one (:func:`_terminal_set`'s
+    ``S1, S2, mq1, mq2, mv1, mv2``) scaled by powers of two, that still maps into itself
+    (the same proof, :func:`_verify`): a plan may end as soon as its boxes enter it. The
+    least set's speeds are of the order of the noise (micro-radians per second without any),
+    which a plan braking at β_r's gentle cap takes hundreds of steps more to reach. Returns
+    the same tuple as :func:`_terminal_set`."""
+    best = (True, S1, S2, mq1, mq2, mv1, mv2)
+    f = 1.0
+    for _ in range(40):
+        f *= 2.0
+        T1, T2 = S1 * f, S2 * f
+        if T1 > P[P_VMAX1] or T2 > P[P_VMAX2]:
+            break
+        a1, a2, b1, b2 = mq1 * f, mq2 * f, mv1 * f, mv2 * f
+        ok = False
+        for _ in range(200):
+            r = _verify(P, lag, T1, T2, a1, a2, b1, b2)
+            if r[0]:
+                ok = True
+                break
+            if not lag or not (r[1] <= T1 and r[2] <= T2):
+                break
+            # one step late: the motion the set is verified for must bound its image's
+            a1 = max(a1, r[3] * 1.02 + 1e-15)
+            a2 = max(a2, r[4] * 1.02 + 1e-15)
+            b1 = max(b1, r[5] * 1.02 + 1e-15)
+            b2 = max(b2, r[6] * 1.02 + 1e-15)
+        if not ok:
+            break
+        best = (True, T1, T2, a1, a2, b1, b2)
+    return best
+
+
 def _brake_and_buffers(P, lag):
     """``(score, c, κ δt, Y, gs, lg)``: over the caps of :data:`TUBE_CAPS`, the strongest
     brake whose best buffers (:func:`_buffers`) are shallow, else the one with the shallowest
@@ -702,6 +737,8 @@ def fill_tube(P: np.ndarray, arm, lo, hi, delay_steps: int = -1) -> None:
     _, P[P_TCB], kd, Y, gs, lg = best
     P[P_KBUF] = kd
     P[P_BUF[0]], P[P_BUF[1]] = P[P_MGRID] + Y
+    gs = _widest_terminal_set(P, False, *gs[1:])
+    lg = _widest_terminal_set(P, True, *lg[1:]) if delay_steps < 0 else gs
     P[P_TS[0]], P[P_TS[1]] = gs[1:3]
     P[P_TSL[0]], P[P_TSL[1]] = lg[1:3]
     P[P_TMQ[0]], P[P_TMQ[1]] = lg[3:5]
