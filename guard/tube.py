@@ -631,17 +631,17 @@ def _widest_terminal_set(P, lag, S1, S2, mq1, mq2, mv1, mv2):
         a1, a2, b1, b2 = mq1 * f, mq2 * f, mv1 * f, mv2 * f
         ok = False
         for _ in range(200):
-            r = _verify(P, lag, T1, T2, a1, a2, b1, b2)
-            if r[0]:
+            inside, n1, n2, m1, m2, w1, w2 = _verify(P, lag, T1, T2, a1, a2, b1, b2)
+            if inside:
                 ok = True
                 break
-            if not lag or not (r[1] <= T1 and r[2] <= T2):
+            if not lag or not (n1 <= T1 and n2 <= T2):
                 break
             # one step late: the motion the set is verified for must bound its image's
-            a1 = max(a1, r[3] * 1.02 + 1e-15)
-            a2 = max(a2, r[4] * 1.02 + 1e-15)
-            b1 = max(b1, r[5] * 1.02 + 1e-15)
-            b2 = max(b2, r[6] * 1.02 + 1e-15)
+            a1 = max(a1, m1 * 1.02 + 1e-15)
+            a2 = max(a2, m2 * 1.02 + 1e-15)
+            b1 = max(b1, w1 * 1.02 + 1e-15)
+            b2 = max(b2, w2 * 1.02 + 1e-15)
         if not ok:
             break
         best = (True, T1, T2, a1, a2, b1, b2)
