@@ -201,6 +201,16 @@ def test_terminal_sets_map_into_themselves_on_samples(case):
         assert _in(box, z[:2], z[2:4], P)
 
 
+def test_terminal_sets_are_the_widest_that_verify(case):
+    """The build keeps the widest set of the doubling family that its proof accepts
+    (``_widest_terminal_set``): the stored one verifies, twice it does not."""
+    lim, dt, declared, P = case
+    S1, S2 = P[L.P_TS1], P[L.P_TS2]
+    assert T._verify(P, False, S1, S2, 0.0, 0.0, 0.0, 0.0)[0]
+    wider = T._verify(P, False, 2 * S1, 2 * S2, 0.0, 0.0, 0.0, 0.0)[0]
+    assert not wider or 2 * S1 > lim.v_max[0] or 2 * S2 > lim.v_max[1]
+
+
 def test_too_large_a_box_certifies_nothing_and_says_so():
     # ±20 % and noise on the paper arm: no brake of TUBE_CAPS has terminal sets that verify
     declared = GuardParams(param_uncertainty=0.2, noise_q=1e-4, noise_dq=1e-3)
