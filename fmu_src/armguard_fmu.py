@@ -10,6 +10,10 @@ numba_cache_dir()
 
 from guard.guard import CERTIFICATES, UNPROVEN  # noqa: E402
 
+#: Communication steps [s] the guard is also built for at initialization (the ones the
+#: benchmarks and most hosts use).
+PREBUILT_STEPS = (1e-3, 2e-3, 5e-3, 1e-2, 2e-2)
+
 _INPUTS = (("q1", "rad", "measured angle of joint 1"), ("q2", "rad", "measured angle of joint 2"),
            ("dq1", "rad/s", "measured speed of joint 1"), ("dq2", "rad/s", "measured speed of joint 2"),
            ("q1_ref", "rad", "reference angle of joint 1"), ("q2_ref", "rad", "reference angle of joint 2"),
@@ -33,10 +37,11 @@ class ArmGuard(ArmguardSlave):
             self.declare(kind, name, start, unit, desc)
         self.declare("real", "dt", self.default_experiment.step_size, "s",
                      "communication step the guard is built for at initialization (set it to "
-                     "the host's step); a host stepping by another size makes the guard "
-                     "rebuild its parameter vector at the first such step (no compilation, no "
-                     "posture scan: ~0.1 ms for the exact model, 7-25 ms with declared "
-                     "uncertainty), kept for later steps of that size")
+                     "the host's step; the guard for 1, 2, 5, 10 and 20 ms is built there "
+                     "too); a host stepping by any other size makes the guard rebuild its "
+                     "parameter vector at the first such step (no compilation, no posture "
+                     "scan: ~0.3 ms for the exact model, 7-25 ms with declared uncertainty), "
+                     "kept for later steps of that size")
         self.declare("bool", "use_nominal_input", False, None,
                      "1: use inputs tau1_nom, tau2_nom as the nominal torque instead of the built-in law")
         for name, unit, desc in _INPUTS:
@@ -70,6 +75,12 @@ class ArmGuard(ArmguardSlave):
             self._guard = self._build(self.dt)
             self._guard.warmup()
             self._built = {self._guard.dt: self._guard}
+            # A host that ignores the dt parameter (most pass their own step and leave
+            # parameters at their defaults) would otherwise meet the rebuild in its first
+            # do_step: 0.4-0.75 ms at 2-20 ms against a 1 ms default
+            for h in PREBUILT_STEPS:
+                if abs(h - self._guard.dt) > 1e-12 * h:
+                    self._built[h] = self._build(h)
             self.certificate = CERTIFICATES.index(self._guard.certificate)
             if self._guard.certificate == "worst-case rollout":
                 self.warn(UNPROVEN)
@@ -91,7 +102,8 @@ class ArmGuard(ArmguardSlave):
         at the first such step, kernels already compiled, the posture scan cached), keeping
         what the guard remembers."""
         mem = self._guard.memory()
-        g = self._built.get(step_size)
+        g = next((b for h, b in self._built.items()
+                  if abs(h - step_size) <= 1e-12 * max(1.0, step_size)), None)
         if g is None:
             g = self._build(step_size)
             if len(self._built) < 16:

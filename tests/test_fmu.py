@@ -446,12 +446,15 @@ def test_guard_is_built_for_parameter_dt_and_rebuilt_without_compiling_for_anoth
         built = lambda: sum("guard built for it" in m for _, _, m in log)  # noqa: E731
         _steps(g, 0, 3, dt=0.005)
         assert built() == 0
+        # the common steps were built at initialization: a host at 2 ms rebuilds nothing
         _steps(g, 3, 2, dt=0.002)
+        assert built() == 0
+        _steps(g, 5, 2, dt=0.003)
         assert built() == 1
         assert g.get("mode")[0] in (0, 1)
         # a host alternating step sizes meets each build once: kept, not rebuilt
-        _steps(g, 5, 2, dt=0.005)
-        _steps(g, 7, 2, dt=0.002)
+        _steps(g, 7, 2, dt=0.005)
+        _steps(g, 9, 2, dt=0.003)
         assert built() == 1
         assert g.get("mode")[0] in (0, 1)
     finally:
