@@ -80,7 +80,10 @@ class ArmGuard(ArmguardSlave):
             # do_step: 0.4-0.75 ms at 2-20 ms against a 1 ms default
             for h in PREBUILT_STEPS:
                 if abs(h - self._guard.dt) > 1e-12 * h:
-                    self._built[h] = self._build(h)
+                    try:
+                        self._built[h] = self._build(h)
+                    except Exception:  # noqa: BLE001 - only the parameter dt must build
+                        pass
             self.certificate = CERTIFICATES.index(self._guard.certificate)
             if self._guard.certificate == "worst-case rollout":
                 self.warn(UNPROVEN)
