@@ -15,7 +15,7 @@ from .layout import P_A, P_B, P_D, P_G1, P_G2, P_MI11, P_MI12, P_MI22
 from .params import ArmParams
 
 __all__ = ["TwoLinkArm", "mass_matrix", "bias", "forward", "inverse", "zoh_step", "zoh_step_d",
-           "coarse_step", "coarse_step_from", "coarse_error", "local_accel", "forward_kinematics",
+           "coarse_step", "coarse_step_sc", "coarse_error", "local_accel", "forward_kinematics",
            "posture_grid"]
 
 
@@ -133,19 +133,11 @@ def _stage(m, q1, q2, s1, c1, s2, c2, e1, e2, v1, v2, t1, t2, d1, d2):
 
 
 @njit(cache=True, inline="always")
-def _rk4_from(m, q1, q2, dq1, dq2, t1, t2, h, d1, d2, a1, a2):
-    """:func:`_rk4` given the model's acceleration ``a`` at the start (``forward``'s, without
-    ``d``): a caller that has it (the rollout, the position bound) saves one evaluation of
-    the dynamics of the four."""
-    return _rk4_sc(m, q1, q2, dq1, dq2, t1, t2, h, d1, d2, a1, a2, math.sin(q1),
-                   math.cos(q1), math.sin(q2), math.cos(q2))
-
-
-@njit(cache=True, inline="always")
 def _rk4_sc(m, q1, q2, dq1, dq2, t1, t2, h, d1, d2, a1, a2, s1, c1, s2, c2):
-    """:func:`_rk4_from` given the sines and cosines at the start: the three later stages
-    take theirs from them (:func:`_turn`): four library calls per sub-step, where each
-    stage's own evaluation of the dynamics made four."""
+    """:func:`_rk4` given the model's acceleration ``a`` (without ``d``) and the sines and
+    cosines at the start, which a caller that has them (the rollout's step, from β) passes
+    on; the three later stages take theirs from them (:func:`_turn`): four library calls per
+    sub-step, where each stage's own evaluation of the dynamics made four."""
     a1 += d1
     a2 += d2
     k1q1, k1q2, k1v1, k1v2 = dq1, dq2, a1, a2
@@ -242,25 +234,21 @@ def coarse_step(m, q1, q2, dq1, dq2, t1, t2, dt, ncoarse, nsub, amax, d1=0.0, d2
     widened by the rest, and ``padded`` says so, so that a check it fails can be redone on
     the fine grid.
     """
-    a1, a2 = forward(m, q1, q2, dq1, dq2, t1, t2)
-    return coarse_step_from(m, q1, q2, dq1, dq2, t1, t2, dt, ncoarse, nsub, amax, d1, d2,
-                            a1, a2)
-
-
-@njit(cache=True)
-def coarse_step_from(m, q1, q2, dq1, dq2, t1, t2, dt, ncoarse, nsub, amax, d1, d2, a1, a2):
-    """:func:`coarse_step` given the model's acceleration ``a`` [rad/s²] under ``t`` at the
-    start: each sub-step's one evaluation at its start serves both the position bound and
-    RK4's first stage (the same result to the bit)."""
+    s1 = math.sin(q1)
+    c1 = math.cos(q1)
+    s2 = math.sin(q2)
+    c2 = math.cos(q2)
+    a1, a2 = _forward_sc(m, s1, c1, s2, c2, dq1, dq2, t1, t2)
     return coarse_step_sc(m, q1, q2, dq1, dq2, t1, t2, dt, ncoarse, nsub, amax, d1, d2, a1, a2,
-                          math.sin(q1), math.cos(q1), math.sin(q2), math.cos(q2))
+                          s1, c1, s2, c2)
 
 
 @njit(cache=True)
 def coarse_step_sc(m, q1, q2, dq1, dq2, t1, t2, dt, ncoarse, nsub, amax, d1, d2, a1, a2,
                    s1, c1, s2, c2):
-    """:func:`coarse_step_from` given also the sines and cosines of the start's angles
-    (the rollout's step has them from β)."""
+    """:func:`coarse_step` given the model's acceleration ``a`` [rad/s²] under ``t`` and the
+    sines and cosines at the start (the rollout's step has them from β): each sub-step's one
+    evaluation at its start serves both the position bound and RK4's first stage."""
     H = dt / ncoarse
     hf = dt / nsub
     # what the plan margin holds (the fine grid's reversal bound); |q̈ + d| ≤ amax + |d|

@@ -279,12 +279,10 @@ def test_rollout_violators_stay_inside_once_mode_2_continues_the_plan(name):
     while mode 2 ranked three plans on the worst-case plant: with β at the measurement (the
     plan the last certified step checked) they stay inside. Not proven; a change that brings
     one back shows up here."""
-    from bench.methods import make_method
-    from bench.runner import method_options, run
-    sc = _violator(name)
-    g = make_method("interval", sc.model, sc.limits, sc.dt, **method_options(sc, "interval", None))
-    assert g.certificate == "worst-case rollout"
-    m = run(sc, "interval").metrics
+    from bench.runner import run
+    r = run(_violator(name), "interval")
+    assert r.certificate == "worst-case rollout"
+    m = r.metrics
     assert m.max_violation_rad == 0.0
     assert m.fallbacks > 0
 
