@@ -10,6 +10,7 @@ and any violation is the guard's fault.
 from __future__ import annotations
 
 import math
+import os
 from pathlib import Path
 
 import numpy as np
@@ -243,30 +244,53 @@ def _feasible_for_the_box(e: dict, u: float) -> None:
 
 
 def random_entries(n: int, seed: int = 0, uncertainty: float = 0.0, noise: dict | None = None,
-                   **kw) -> dict[str, dict]:
+                   jobs: int | None = 1, progress: bool = False, **kw) -> dict[str, dict]:
     """``n`` seeded scenario tables, the control periods cycling through :data:`DTS`.
 
     With ``uncertainty`` or ``noise`` each gets a true plant drawn in the box (half of them
     at a corner, where the deviations are largest) and the guard is told the bounds
     (:func:`uncertain`); the drawing uses its own seeded stream, so the scenarios are
-    otherwise those of the same seed without.
+    otherwise those of the same seed without. ``jobs`` worker processes (None: every core)
+    build the tables: an uncertain one checks its start on a guard built for the box
+    (~2 s). The random numbers are all drawn first, in order, so the tables do not depend
+    on ``jobs``.
     """
     if not isinstance(n, int) or n < 1:
         raise ValueError(f"the number of scenarios must be an integer >= 1, got {n!r}")
     rng = np.random.default_rng(seed)
     prng = np.random.default_rng([seed, 9])
-    out = {}
+    draws = []
     for i in range(n):
         x = rng.random(len(DIMS))
         x[DIMS.index("dt")] = (i % len(DTS) + 0.5) / len(DTS)
-        e = entry_from_unit(x, **kw)
+        y = None
         if uncertainty > 0 or noise:
             y = prng.random(len(PLANT_DIMS))
             if i % 2:
                 y = np.round(y)
-            e = uncertain(e, y, uncertainty, noise)
-        out[f"random-{seed}-{i}"] = e
-    return out
+        draws.append((x, y, uncertainty, noise, kw))
+    names = [f"random-{seed}-{i}" for i in range(n)]
+    jobs = (os.cpu_count() or 1) if jobs is None else jobs
+    if jobs <= 1 or n < 4 or not (uncertainty > 0 or noise):
+        tables = [_entry(d) for d in _progress(draws, progress)]
+    else:
+        from concurrent.futures import ProcessPoolExecutor
+        with ProcessPoolExecutor(max_workers=jobs) as ex:
+            tables = list(_progress(ex.map(_entry, draws, chunksize=4), progress, total=n))
+    return dict(zip(names, tables))
+
+
+def _entry(draw) -> dict:
+    x, y, uncertainty, noise, kw = draw
+    e = entry_from_unit(x, **kw)
+    return e if y is None else uncertain(e, y, uncertainty, noise)
+
+
+def _progress(it, on: bool, total: int | None = None):
+    if not on:
+        return it
+    from tqdm import tqdm
+    return tqdm(it, total=total, desc="drawing scenarios", unit="scenario")
 
 
 def toml_value(v) -> str:

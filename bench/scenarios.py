@@ -264,11 +264,13 @@ def get_scenario(name: str, dt: float | None = None, path=None) -> Scenario:
 
 
 def write_random_scenarios(path, n: int, seed: int = 0, masters=("gauss-seidel",),
-                           uncertainty: float = 0.0, noise: dict | None = None) -> Path:
+                           uncertainty: float = 0.0, noise: dict | None = None,
+                           jobs: int | None = 1, progress: bool = False) -> Path:
     """Write ``n`` seeded randomized scenarios (as data, :mod:`bench.randomized`) to the TOML
     file ``path``; ``masters`` are the master orderings drawn from; ``uncertainty`` and
     ``noise`` draw true plants and measurement errors the guard is told the bounds of
-    (:func:`bench.randomized.uncertain`). The file loads with :func:`load_scenarios` like
+    (:func:`bench.randomized.uncertain`); ``jobs`` processes draw them (None: every core),
+    the same tables for any count. The file loads with :func:`load_scenarios` like
     the library itself."""
     from .randomized import random_entries, write_entries
     if not isinstance(n, int) or isinstance(n, bool) or n < 1:
@@ -276,4 +278,5 @@ def write_random_scenarios(path, n: int, seed: int = 0, masters=("gauss-seidel",
     header = (f"randomized scenarios written by armguard (bench --random {n} --seed {seed}, "
               f"masters {', '.join(masters)}, uncertainty {uncertainty:g}, noise {noise})")
     return write_entries(path, random_entries(n, seed, masters=tuple(masters),
-                                              uncertainty=uncertainty, noise=noise), header)
+                                              uncertainty=uncertainty, noise=noise, jobs=jobs,
+                                              progress=progress), header)

@@ -138,7 +138,7 @@ def main() -> int:
         masters = ("gauss-seidel", "jacobi") if args.master == "both" else (args.master,)
         noise, suffix = _declared(args)
         f = write_random_scenarios(d / "random_scenarios.toml", args.n, args.seed, masters,
-                                   args.uncertainty, noise)
+                                   args.uncertainty, noise, jobs=args.jobs, progress=True)
         t0 = time.perf_counter()
         run_bench(guards=["interval"], jobs=args.jobs, out=d, scenarios_file=str(f))
         label = f"bench --random {args.n} --seed {args.seed} --master {args.master}" + suffix

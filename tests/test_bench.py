@@ -322,3 +322,23 @@ def test_every_recorded_sweep_and_attack_renders_in_the_report():
     e = dict(next(x for x in entries if x["kind"] == "attack"))
     e.pop("scenarios_file", None)
     assert "worst scenarios in" not in _safety_line(e)
+
+
+def test_uncertain_scenarios_put_the_plant_in_the_declared_box_whatever_the_worker_count():
+    from bench.randomized import PLANT_DIMS, random_entries
+    noise = {"kind": "uniform", "q": 1e-4, "dq": 1e-3}
+    serial = random_entries(4, seed=5, uncertainty=0.1, noise=noise, jobs=1)
+    assert random_entries(4, seed=5, uncertainty=0.1, noise=noise, jobs=2) == serial
+    exact = random_entries(4, seed=5)
+    corners = 0
+    for name, e in serial.items():
+        assert e["guard"] == {"param_uncertainty": 0.1, "noise_q": 1e-4, "noise_dq": 1e-3}
+        assert e["noise"] == noise
+        rel = [e["plant"][k] / e["arm"][k] - 1 for k in PLANT_DIMS]
+        assert all(abs(r) <= 0.1 * (1 + 1e-8) for r in rel)
+        corners += all(abs(abs(r) - 0.1) < 1e-6 for r in rel)
+        # the same scenario as without the box, its torque limits grown by (1 + u)^3
+        assert e["arm"] == exact[name]["arm"] and e["reference"] == exact[name]["reference"]
+        assert np.allclose(e["limits"]["tau_max"], np.array(exact[name]["limits"]["tau_max"]) * 1.1 ** 3,
+                           rtol=1e-5)
+    assert corners == 2
