@@ -14,6 +14,8 @@ model vector of :meth:`guard.params.ArmParams.model_vector`, so the dynamics ker
 """
 from __future__ import annotations
 
+import numpy as np
+
 #: ``(name, meaning)`` of each field of ``P``, in order; the index of ``name`` is ``P_<name>``.
 PARAM_FIELDS = (
     ("A", "inertia coefficient a = I1 + I2 + m1 lc1² + m2 (l1² + lc2²) [kg·m²]"),
@@ -103,7 +105,19 @@ PARAM_FIELDS = (
     ("TMQ2", "terminal bound on joint 2's motion over a step [rad]"),
     ("TMV1", "terminal bound on joint 1's speed change over a step [rad/s]"),
     ("TMV2", "terminal bound on joint 2's speed change over a step [rad/s]"),
+    ("NFUN1", "rungs of the tube's funnel, Gauss–Seidel world (rung 0: the terminal sets) [-]"),
+    ("NFUN2", "rungs of the tube's funnel, one-step-late world [-]"),
 )
+#: Rungs of the tube's funnel per world (:func:`guard.tube.fill_tube`): rung ``k`` is the
+#: terminal set with every speed and motion bound ×2^k and each joint's positions ``FM``
+#: further inside the limits; only its margins are stored.
+FUNNEL_RUNGS = 16
+_NAMED = len(PARAM_FIELDS)
+PARAM_FIELDS = PARAM_FIELDS + tuple(
+    (f"FM{w + 1}_{k}_{i}", f"position margin [rad] of joint {i} in rung {k} of the tube's funnel, "
+                           f"{world} world")
+    for w, world in enumerate(("Gauss–Seidel", "one-step-late"))
+    for k in range(FUNNEL_RUNGS) for i in (1, 2))
 P_SIZE = len(PARAM_FIELDS)
 (P_A, P_B, P_D, P_G1, P_G2,
  P_QMIN1, P_QMAX1, P_QMIN2, P_QMAX2,
@@ -119,7 +133,12 @@ P_SIZE = len(PARAM_FIELDS)
  P_NQ, P_NDQ, P_KBUF, P_BUF1, P_BUF2, P_VDRIFT1, P_VDRIFT2,
  P_TOK, P_TACC1, P_TACC2, P_TLUP, P_TCB, P_TR11, P_TR12, P_TR21, P_TR22, P_TC1, P_TC2, P_TG1, P_TG2,
  P_TMI11, P_TMI12, P_TMI22, P_TFM,
- P_TS1, P_TS2, P_TSL1, P_TSL2, P_TMQ1, P_TMQ2, P_TMV1, P_TMV2) = range(P_SIZE)
+ P_TS1, P_TS2, P_TSL1, P_TSL2, P_TMQ1, P_TMQ2, P_TMV1, P_TMV2, P_NFUN1, P_NFUN2) = range(_NAMED)
+for _j, (_name, _) in enumerate(PARAM_FIELDS[_NAMED:]):
+    globals()["P_" + _name] = _NAMED + _j
+#: ``P_FM[w, k, i]``: the index of joint ``i``'s margin in rung ``k`` of world ``w`` (0 at
+#: once, 1 one step late).
+P_FM = np.arange(_NAMED, P_SIZE).reshape(2, FUNNEL_RUNGS, 2)
 
 #: Per-joint fields as pairs, indexed by joint (0 or 1).
 P_QMIN = (P_QMIN1, P_QMIN2)
@@ -133,6 +152,7 @@ P_TS = (P_TS1, P_TS2)
 P_TSL = (P_TSL1, P_TSL2)
 P_TMQ = (P_TMQ1, P_TMQ2)
 P_TMV = (P_TMV1, P_TMV2)
+P_NFUN = (P_NFUN1, P_NFUN2)
 
 #: ``(name, meaning)`` of each field of ``r``, the reference at time t.
 REF_FIELDS = (

@@ -41,7 +41,7 @@ from numba import njit
 from .dynamics import bias, forward, mass_matrix, zoh_step
 from .enclosure import deviation_bounds
 from .interval import icos, isin
-from .layout import (P_A, P_B, P_BUF, P_D, P_TLUP, P_TCB, P_DT, P_G1, P_G2, P_HSTEPS, P_KBUF, P_MGRID, P_NDQ,
+from .layout import (FUNNEL_RUNGS, P_FM, P_NFUN, P_A, P_B, P_BUF, P_D, P_TLUP, P_TCB, P_DT, P_G1, P_G2, P_HSTEPS, P_KBUF, P_MGRID, P_NDQ,
                      P_NQ, P_NSUB, P_QMAX, P_QMAX1, P_QMAX2, P_QMIN, P_QMIN1, P_QMIN2, P_TACC, P_TACC1, P_TACC2, P_TC1, P_TC2,
                      P_TFM, P_TG1, P_TG2, P_TMI11, P_TMI12,
                      P_TMI22, P_TMQ, P_TMV, P_TOK, P_TR11, P_TR12, P_TR21, P_TR22, P_TS,
@@ -366,16 +366,32 @@ def plan_step(P, b, lag, mq1, mq2, mv1, mv2, mg):
 
 @njit(cache=True, inline="always")
 def _terminal(P, b, lag, mq1, mq2, mv1, mv2, mg):
-    """Do both joints' boxes lie in their terminal sets (and, one step late, their last
-    motion within what the terminal sets were verified for)?"""
+    """Do both joints' boxes lie in a rung of the funnel (and, one step late, their last
+    motion within its bounds)? Rung 0 is the terminal sets; rung ``k`` has every speed and
+    motion bound 2^k times theirs and each joint ``P_FM[w, k]`` further inside the limits,
+    and every path from it was shown, at build time, to enter a lower rung
+    (:func:`_funnel`). The rung checked is the lowest whose speeds hold the box's: the
+    margins only grow up the funnel."""
+    w = 1 if lag else 0
+    n = int(P[P_NFUN[w]])
+    S1 = P[P_TSL[0]] if lag else P[P_TS[0]]
+    S2 = P[P_TSL[1]] if lag else P[P_TS[1]]
+    e1 = max(-b[2], b[3])
+    e2 = max(-b[6], b[7])
+    k = 0
+    f = 1.0
+    while e1 > S1 * f or e2 > S2 * f:
+        k += 1
+        f *= 2.0
+        if k >= n:
+            return False
     for i in range(2):
-        S = P[P_TSL[i]] if lag else P[P_TS[i]]
-        k = 4 * i
-        if not (b[k] >= P[P_QMIN[i]] + mg and b[k + 1] <= P[P_QMAX[i]] - mg
-                and b[k + 2] >= -S and b[k + 3] <= S):
+        m = mg + P[P_FM[w, k, i]]
+        if not (b[4 * i] >= P[P_QMIN[i]] + m and b[4 * i + 1] <= P[P_QMAX[i]] - m):
             return False
     if lag:
-        return mq1 <= P[P_TMQ[0]] and mq2 <= P[P_TMQ[1]] and mv1 <= P[P_TMV[0]] and mv2 <= P[P_TMV[1]]
+        return (mq1 <= P[P_TMQ[0]] * f and mq2 <= P[P_TMQ[1]] * f
+                and mv1 <= P[P_TMV[0]] * f and mv2 <= P[P_TMV[1]] * f)
     return True
 
 
@@ -648,6 +664,62 @@ def _widest_terminal_set(P, lag, S1, S2, mq1, mq2, mv1, mv2):
     return best
 
 
+@njit(cache=True)
+def _reach(P, lag, k, m1, m2, nmax):
+    """Does every path from rung ``k``'s box (speeds and motions 2^k times the terminal
+    sets', positions ``m`` inside the plan margin) stay inside and enter a lower rung (those
+    ``P_NFUN`` counts) within ``nmax`` steps? The same map as a plan's."""
+    mg = P[P_MGRID]
+    f = 2.0 ** k
+    S1 = (P[P_TSL[0]] if lag else P[P_TS[0]]) * f
+    S2 = (P[P_TSL[1]] if lag else P[P_TS[1]]) * f
+    b = np.array([P[P_QMIN1] + mg + m1, P[P_QMAX1] - mg - m1, -S1, S1,
+                  P[P_QMIN2] + mg + m2, P[P_QMAX2] - mg - m2, -S2, S2])
+    if b[0] > b[1] or b[4] > b[5]:
+        return False
+    mq1 = mq2 = mv1 = mv2 = 0.0
+    if lag:
+        mq1, mq2 = P[P_TMQ[0]] * f, P[P_TMQ[1]] * f
+        mv1, mv2 = P[P_TMV[0]] * f, P[P_TMV[1]] * f
+    for _ in range(nmax):
+        ok, mq1, mq2, mv1, mv2 = plan_step(P, b, lag, mq1, mq2, mv1, mv2, mg)
+        if not ok:
+            return False
+        if _terminal(P, b, lag, mq1, mq2, mv1, mv2, mg):
+            return True
+    return False
+
+
+def _funnel(P, lag) -> None:
+    """Build the funnel's rungs above the terminal sets (``P_NFUN``, ``P_FM``) for one
+    world: rung ``k`` doubles rung ``k − 1``'s speeds and motions and is kept, with the
+    least margins (each joint's grown from the rung below by doublings of ``2^k S δt``), when
+    every path from it provably enters a lower rung (:func:`_reach`); the first rung that
+    does not ends the funnel. A plan may end as soon as its boxes enter any rung: without
+    it a plan braked at β_r's gentle cap spent most of its steps creeping from ~0.05 rad/s
+    down to the terminal sets' ~1e-4."""
+    w = int(lag)
+    P[P_NFUN[w]] = 1.0
+    P[P_FM[w, 0, 0]] = P[P_FM[w, 0, 1]] = 0.0
+    dt = P[P_DT]
+    S = np.array([P[P_TSL[i]] if lag else P[P_TS[i]] for i in range(2)])
+    span = np.array([P[P_QMAX1] - P[P_QMIN1], P[P_QMAX2] - P[P_QMIN2]]) - 2 * P[P_MGRID]
+    for k in range(1, FUNNEL_RUNGS):
+        if S[0] * 2.0 ** k > P[P_VMAX1] or S[1] * 2.0 ** k > P[P_VMAX2]:
+            return
+        prev = np.array([P[P_FM[w, k - 1, 0]], P[P_FM[w, k - 1, 1]]])
+        for j in range(20):
+            marg = prev + S * 2.0 ** k * dt * 2.0 ** j
+            if np.any(2 * marg >= span):
+                return
+            if _reach(P, lag, k, marg[0], marg[1], 4000):
+                break
+        else:
+            return
+        P[P_FM[w, k, 0]], P[P_FM[w, k, 1]] = marg
+        P[P_NFUN[w]] = k + 1.0
+
+
 def _brake_and_buffers(P, lag):
     """``(score, c, κ δt, Y, gs, lg)``: over the caps of :data:`TUBE_CAPS`, the strongest
     brake whose best buffers (:func:`_buffers`) are shallow, else the one with the shallowest
@@ -743,4 +815,9 @@ def fill_tube(P: np.ndarray, arm, lo, hi, delay_steps: int = -1) -> None:
     P[P_TSL[0]], P[P_TSL[1]] = lg[1:3]
     P[P_TMQ[0]], P[P_TMQ[1]] = lg[3:5]
     P[P_TMV[0]], P[P_TMV[1]] = lg[5:7]
+    _funnel(P, False)
+    if delay_steps < 0:
+        _funnel(P, True)
+    else:
+        P[P_NFUN[1]] = 1.0
     P[P_TOK] = 1.0

@@ -142,6 +142,10 @@ def test_the_tube_holds_every_sampled_true_path(case, lag):
                                 lag, mq[0], mq[1], mv[0], mv[1], 0.0)
         if not ok:
             continue
+        # the plan ends in a rung of the funnel (test_every_path_from_a_rung_of_the_funnel_...);
+        # its boxes are followed on to the terminal sets, which every path then stays in
+        P0 = P.copy()
+        P0[L.P_NFUN1] = P0[L.P_NFUN2] = 1.0
         boxes = []
         b = np.array([q0[0] - rq, q0[0] + rq, v0[0] - rv, v0[0] + rv,
                       q0[1] - rq, q0[1] + rq, v0[1] - rv, v0[1] + rv])
@@ -150,12 +154,16 @@ def test_the_tube_holds_every_sampled_true_path(case, lag):
         b[6] += kb * T.depth(P, b[4], 1)
         b[7] += kb * T.depth(P, b[5], 1)
         m = list(mq) + list(mv)
-        for _ in range(steps + 50):
+        reached = False
+        for j in range(int(P[L.P_HSTEPS])):
             boxes.append(b.copy())
-            if T._terminal(P, b, lag, *m, P[L.P_MGRID]):
+            if T._terminal(P0, b, lag, *m, P[L.P_MGRID]):
+                reached = True
                 break
             good, *m = T.plan_step(P, b, lag, *m, P[L.P_MGRID])
-            assert good
+            assert good or j >= steps, "a box of the plan the tube accepted left the limits"
+            if not good:  # beyond the plan's end only the funnel's own boxes answer for it
+                break
         S = [P[L.P_TSL1], P[L.P_TSL2]] if lag else [P[L.P_TS1], P[L.P_TS2]]
         for Pt in plants:
             for extreme in (False, True):
@@ -167,10 +175,12 @@ def test_the_tube_holds_every_sampled_true_path(case, lag):
                     if j < len(boxes):
                         assert _in(boxes[j], q, v, P), f"trial {trial} step {j}: outside the tube"
                         checked += 1
-                    else:  # in the terminal set for ever
+                    elif reached:  # in the terminal set for ever
                         box = [lim.q_min[0] + P[L.P_MGRID], lim.q_max[0] - P[L.P_MGRID], -S[0], S[0],
                                lim.q_min[1] + P[L.P_MGRID], lim.q_max[1] - P[L.P_MGRID], -S[1], S[1]]
                         assert _in(box, q, v, P), f"trial {trial} step {j}: left the terminal set"
+                    else:
+                        break
                     src = prev if lag else (q, v)
                     nq_, nv_ = _noise(P, rng, extreme)
                     t = T.tube_torque(P, src[0][0] + nq_[0], src[0][1] + nq_[1],
@@ -199,6 +209,102 @@ def test_terminal_sets_map_into_themselves_on_samples(case):
         z = zoh_step(Pt, q[0], q[1], v[0], v[1], t[0], t[1], dt, nsub)
         box = [lim.q_min[0] + mg, lim.q_max[0] - mg, -S[0], S[0], lim.q_min[1] + mg, lim.q_max[1] - mg, -S[1], S[1]]
         assert _in(box, z[:2], z[2:4], P)
+
+
+def _rung_box(P, lag, k):
+    """Rung ``k`` of the funnel as a box ``(ql1, qh1, sl1, sh1, ql2, qh2, sl2, sh2)``."""
+    f = 2.0 ** k
+    mg = P[L.P_MGRID]
+    S = [(P[L.P_TSL[i]] if lag else P[L.P_TS[i]]) * f for i in range(2)]
+    mk = [P[L.P_FM[int(lag), k, i]] for i in range(2)]
+    return np.array([P[L.P_QMIN1] + mg + mk[0], P[L.P_QMAX1] - mg - mk[0], -S[0], S[0],
+                     P[L.P_QMIN2] + mg + mk[1], P[L.P_QMAX2] - mg - mk[1], -S[1], S[1]])
+
+
+@pytest.mark.parametrize("lag", [False, True], ids=["at-once", "one-step-late"])
+def test_every_path_from_a_rung_of_the_funnel_stays_inside_and_ends_in_the_terminal_sets(case, lag):
+    """The funnel's claim (``T._funnel``): every path from rung ``k`` stays inside the limits
+    and enters a lower rung, so every path from any rung ends in the terminal sets. Checked
+    on the true plant from the rungs' edges (at the rung's top speed toward the limit) and
+    interiors, β_r acting on measurements (uniform and extreme noise), at once and one step
+    late: inside the build's boxes over the first leg, inside the limits after it, in the
+    terminal sets at the end."""
+    lim, dt, declared, P = case
+    w = int(lag)
+    n = int(P[L.P_NFUN[w]])
+    assert n >= 3, "the funnel has rungs above the terminal sets"
+    rng = np.random.default_rng(7 + lag)
+    plants = _true_vectors(lim, dt, declared, rng, n=2)
+    mg = P[L.P_MGRID]
+    kb = P[L.P_KBUF] / dt
+    nsub = int(P[L.P_NSUB])
+    S0 = np.array([P[L.P_TSL1], P[L.P_TSL2]] if lag else [P[L.P_TS1], P[L.P_TS2]])
+    lo, hi = np.array(lim.q_min) + mg, np.array(lim.q_max) - mg
+    for k in sorted({1, n // 2, n - 1}):
+        b = _rung_box(P, lag, k)
+        f = 2.0 ** k
+        m = [P[L.P_TMQ1] * f, P[L.P_TMQ2] * f, P[L.P_TMV1] * f, P[L.P_TMV2] * f] if lag else [0.0] * 4
+        m0 = np.array(m)
+        Pk = P.copy()
+        Pk[L.P_NFUN[w]] = k  # the rungs below k, as the build checked rung k against
+        boxes = [b.copy()]
+        while True:
+            good, *m = T.plan_step(P, b, lag, *m, mg)
+            assert good and len(boxes) < 4000, f"rung {k}: a box of the first leg left the limits"
+            boxes.append(b.copy())
+            if T._terminal(Pk, b, lag, *m, mg):
+                break
+        b0 = boxes[0]
+        for path in range(8):
+            Pt = plants[rng.integers(len(plants))]
+            extreme = path % 2 == 1
+            q, s = np.empty(2), np.empty(2)
+            for i in range(2):
+                top = rng.random() < 0.5
+                if rng.random() < 0.6:  # at an edge, at the rung's top speed toward the limit
+                    q[i] = b0[4 * i + 1] if top else b0[4 * i]
+                    s[i] = b0[4 * i + 3] if top else b0[4 * i + 2]
+                else:
+                    q[i] = rng.uniform(b0[4 * i], b0[4 * i + 1])
+                    s[i] = rng.uniform(b0[4 * i + 2], b0[4 * i + 3])
+            v = s - kb * np.array([T.depth(P, q[0], 0), T.depth(P, q[1], 1)])
+            prev = (q - rng.uniform(-1, 1, 2) * m0[:2], v - rng.uniform(-1, 1, 2) * m0[2:])
+            for j in range(len(boxes) + 1500):
+                if j < len(boxes):
+                    assert _in(boxes[j], q, v, P), f"rung {k}, path {path}, step {j}: outside the box"
+                else:
+                    assert np.all(q >= lo) and np.all(q <= hi), f"rung {k}, path {path}, step {j}: outside"
+                src = prev if lag else (q, v)
+                nq_, nv_ = _noise(P, rng, extreme)
+                t = T.tube_torque(P, src[0][0] + nq_[0], src[0][1] + nq_[1],
+                                  src[1][0] + nv_[0], src[1][1] + nv_[1])
+                prev = (q, v)
+                z = zoh_step(Pt, q[0], q[1], v[0], v[1], t[0], t[1], dt, nsub)
+                q, v = np.array(z[:2]), np.array(z[2:4])
+            box = [lo[0], hi[0], -S0[0], S0[0], lo[1], hi[1], -S0[1], S0[1]]
+            assert _in(box, q, v, P), f"rung {k}, path {path}: not in the terminal sets at the end"
+
+
+def test_the_funnel_keeps_the_least_margins_that_verify(case):
+    """Each rung's margins are the first of the build's doubling sequence that verifies: the
+    stored ones do, the one before does not (and no rung is kept above one that fails)."""
+    lim, dt, declared, P = case
+    for lag in (False, True):
+        w = int(lag)
+        n = int(P[L.P_NFUN[w]])
+        S = np.array([P[L.P_TSL1], P[L.P_TSL2]] if lag else [P[L.P_TS1], P[L.P_TS2]])
+        for k in range(1, n):
+            Pk = P.copy()
+            Pk[L.P_NFUN[w]] = k
+            mk = np.array([P[L.P_FM[w, k, i]] for i in range(2)])
+            prev = np.array([P[L.P_FM[w, k - 1, i]] for i in range(2)])
+            assert T._reach(Pk, lag, k, mk[0], mk[1], 4000)
+            step = S * 2.0 ** k * dt
+            j = int(round(np.log2((mk[0] - prev[0]) / step[0])))
+            assert np.allclose(mk, prev + step * 2.0 ** j)
+            if j > 0:
+                less = prev + step * 2.0 ** (j - 1)
+                assert not T._reach(Pk, lag, k, less[0], less[1], 4000)
 
 
 def test_terminal_sets_are_the_widest_that_verify(case):
