@@ -118,6 +118,16 @@ PARAM_FIELDS = PARAM_FIELDS + tuple(
                            f"{world} world")
     for w, world in enumerate(("Gauss–Seidel", "one-step-late"))
     for k in range(FUNNEL_RUNGS) for i in (1, 2))
+#: The robust tube's deviation and ``|M⁻¹|`` bounds per cell of joint 2's range (``q2`` from
+#: ``q_min2`` to ``q_max2`` in equal cells, any ``q1``; :func:`guard.tube.fill_tube`): the
+#: inertia's coupling varies with ``q2`` by a factor of 5 on the paper arm, and a bound
+#: over the whole range charges every posture with the worst one's.
+TUBE_CELLS = 16
+CELL_FIELDS = ("R11", "R12", "R21", "R22", "C1", "C2", "G1", "G2", "MI11", "MI12", "MI22", "FM")
+_CELLS = len(PARAM_FIELDS)
+PARAM_FIELDS = PARAM_FIELDS + tuple(
+    (f"TQ{c}_{name}", f"{name} of the tube's bounds over cell {c} of joint 2's range (as T{name})")
+    for c in range(TUBE_CELLS) for name in CELL_FIELDS)
 P_SIZE = len(PARAM_FIELDS)
 (P_A, P_B, P_D, P_G1, P_G2,
  P_QMIN1, P_QMAX1, P_QMIN2, P_QMAX2,
@@ -138,7 +148,9 @@ for _j, (_name, _) in enumerate(PARAM_FIELDS[_NAMED:]):
     globals()["P_" + _name] = _NAMED + _j
 #: ``P_FM[w, k, i]``: the index of joint ``i``'s margin in rung ``k`` of world ``w`` (0 at
 #: once, 1 one step late).
-P_FM = np.arange(_NAMED, P_SIZE).reshape(2, FUNNEL_RUNGS, 2)
+P_FM = np.arange(_NAMED, _CELLS).reshape(2, FUNNEL_RUNGS, 2)
+#: ``P_TQ[c, j]``: the index of :data:`CELL_FIELDS` ``[j]`` of cell ``c``.
+P_TQ = np.arange(_CELLS, P_SIZE).reshape(TUBE_CELLS, len(CELL_FIELDS))
 
 #: Per-joint fields as pairs, indexed by joint (0 or 1).
 P_QMIN = (P_QMIN1, P_QMIN2)

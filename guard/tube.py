@@ -18,8 +18,9 @@ Three choices make that checkable in a few microseconds:
 * **Uniform disturbance bounds**: how far the true acceleration can be from the commanded
   one, by a plant of the box, by evaluating the torque at a measurement instead of the true
   state, and by the state moving under a held torque within the step, bounded over every
-  posture (``P_TR*``, ``P_TC*``, ``P_TG*``, ``P_TMI*``). The bound then holds along any path,
-  not only along the path it was evaluated on.
+  posture (``P_TR*``, ``P_TC*``, ``P_TG*``, ``P_TMI*``) and per cell of joint 2's range
+  (``P_TQ``, :func:`postures`: a step takes the cells its paths can reach). The bound then
+  holds along any path, not only along the path it was evaluated on.
 * **A box map that is exact on its corners**: per joint, in coordinates ``(q, s)``, the next
   position and ``s`` are monotone in the start (:func:`tube_map`), so the image of a box is
   bounded by images of its corners; the only cross term, the buffer's ``κ Δy``, is bounded
@@ -41,7 +42,7 @@ from numba import njit
 from .dynamics import bias, forward, mass_matrix, zoh_step
 from .enclosure import deviation_bounds
 from .interval import icos, isin
-from .layout import (FUNNEL_RUNGS, P_FM, P_NFUN, P_A, P_B, P_BUF, P_D, P_TLUP, P_TCB, P_DT, P_G1, P_G2, P_HSTEPS, P_KBUF, P_MGRID, P_NDQ,
+from .layout import (CELL_FIELDS, FUNNEL_RUNGS, P_FM, P_NFUN, P_TQ, TUBE_CELLS, P_A, P_B, P_BUF, P_D, P_TLUP, P_TCB, P_DT, P_G1, P_G2, P_HSTEPS, P_KBUF, P_MGRID, P_NDQ,
                      P_NQ, P_NSUB, P_QMAX, P_QMAX1, P_QMAX2, P_QMIN, P_QMIN1, P_QMIN2, P_TACC, P_TACC1, P_TACC2, P_TC1, P_TC2,
                      P_TFM, P_TG1, P_TG2, P_TMI11, P_TMI12,
                      P_TMI22, P_TMQ, P_TMV, P_TOK, P_TR11, P_TR12, P_TR21, P_TR22, P_TS,
@@ -160,39 +161,87 @@ def _torque_error(P, eq1, eq2, ev1, ev2, al1, al2, V):
 
 
 @njit(cache=True, inline="always")
-def _accel_error(P, d1, d2, f):
-    """``f |M⁻¹|`` (its largest entries over every posture) times a torque bound."""
-    return (f * (P[P_TMI11] * d1 + P[P_TMI12] * d2), f * (P[P_TMI12] * d1 + P[P_TMI22] * d2))
+def all_postures(P):
+    """The deviation and ``|M⁻¹|`` bounds over every posture (a tuple in the order of
+    :data:`guard.layout.CELL_FIELDS`): what a box spanning the whole range uses."""
+    return (P[P_TR11], P[P_TR12], P[P_TR21], P[P_TR22], P[P_TC1], P[P_TC2], P[P_TG1], P[P_TG2],
+            P[P_TMI11], P[P_TMI12], P[P_TMI22], P[P_TFM])
 
 
 @njit(cache=True, inline="always")
-def _dev(P, al1, al2, V):
+def postures(P, q2l, q2h):
+    """The same bounds over the postures with ``q2 ∈ [q2l, q2h]`` (any ``q1``): the largest
+    over the cells of ``P_TQ`` the interval meets (each cell's bound is an upper bound over
+    it, so their largest is one over their union). The cell indices are padded by 1e-9 of a
+    cell each way against the rounding of the division; an interval that is not finite
+    takes every cell."""
+    K = TUBE_CELLS
+    lo = P[P_QMIN2]
+    w = (P[P_QMAX2] - lo) / K
+    f0 = (q2l - lo) / w - 1e-9
+    f1 = (q2h - lo) / w + 1e-9
+    i0 = 0
+    i1 = K - 1
+    if f0 > 0.0:
+        i0 = int(min(f0, K - 1.0))
+    if f1 < K - 1.0:
+        i1 = int(max(f1, 0.0))
+    if not (f0 == f0 and f1 == f1):
+        i0 = 0
+        i1 = K - 1
+    r11 = r12 = r21 = r22 = c1 = c2 = g1 = g2 = mi11 = mi12 = mi22 = fm = 0.0
+    for c in range(i0, i1 + 1):
+        r11 = max(r11, P[P_TQ[c, 0]])
+        r12 = max(r12, P[P_TQ[c, 1]])
+        r21 = max(r21, P[P_TQ[c, 2]])
+        r22 = max(r22, P[P_TQ[c, 3]])
+        c1 = max(c1, P[P_TQ[c, 4]])
+        c2 = max(c2, P[P_TQ[c, 5]])
+        g1 = max(g1, P[P_TQ[c, 6]])
+        g2 = max(g2, P[P_TQ[c, 7]])
+        mi11 = max(mi11, P[P_TQ[c, 8]])
+        mi12 = max(mi12, P[P_TQ[c, 9]])
+        mi22 = max(mi22, P[P_TQ[c, 10]])
+        fm = max(fm, P[P_TQ[c, 11]])
+    return r11, r12, r21, r22, c1, c2, g1, g2, mi11, mi12, mi22, fm
+
+
+@njit(cache=True, inline="always")
+def _accel_error(C, d1, d2, f):
+    """``f |M⁻¹|`` (its largest entries over the postures of ``C``, :func:`postures`) times a
+    torque bound."""
+    return (f * (C[8] * d1 + C[9] * d2), f * (C[9] * d1 + C[10] * d2))
+
+
+@njit(cache=True, inline="always")
+def _dev(C, al1, al2, V):
     """Bound [rad/s²] on the acceleration any plant of the box adds to the model's, when the
-    model's is within ``al`` and speeds within ``V``, over every posture."""
-    return (P[P_TR11] * al1 + P[P_TR12] * al2 + P[P_TC1] * V * V + P[P_TG1],
-            P[P_TR21] * al1 + P[P_TR22] * al2 + P[P_TC2] * V * V + P[P_TG2])
+    model's is within ``al`` and speeds within ``V``, over the postures of ``C``."""
+    return (C[0] * al1 + C[1] * al2 + C[4] * V * V + C[6],
+            C[2] * al1 + C[3] * al2 + C[5] * V * V + C[7])
 
 
 @njit(cache=True, inline="always")
-def _beta_bound(P, al1, al2, V, nq1, nq2, nv1, nv2, x1, x2, t):
+def _beta_bound(P, C, al1, al2, V, nq1, nq2, nv1, nv2, x1, x2, t):
     """Per joint, a bound [rad/s²] on true acceleration − β_r's command at the instant ``t``
     [s] of a step, assuming it is at most ``x`` throughout: a plant of the box, and the torque
     computed at a point ``n`` off the true state at the step's start and the motion up to
     ``t`` off it (speeds ≤ ``V`` at its start). As a function of ``t`` it is convex and
-    nondecreasing (sums and products of nonnegative nondecreasing convex terms)."""
+    nondecreasing (sums and products of nonnegative nondecreasing convex terms). ``C``: the
+    bounds over the postures the step's paths stay in (:func:`postures`)."""
     dt = P[P_DT]
     em1 = al1 + x1
     em2 = al2 + x2
     W = V + max(em1, em2) * dt
     d1, d2 = _torque_error(P, nq1 + W * t + 0.5 * em1 * t * t, nq2 + W * t + 0.5 * em2 * t * t,
                            nv1 + em1 * t, nv2 + em2 * t, al1, al2, W)
-    g1, g2 = _accel_error(P, d1, d2, P[P_TFM])
-    e1, e2 = _dev(P, al1, al2, W)
+    g1, g2 = _accel_error(C, d1, d2, C[11])
+    e1, e2 = _dev(C, al1, al2, W)
     return e1 + g1, e2 + g2
 
 
 @njit(cache=True)
-def beta_disturbance(P, al1, al2, V, nq1, nq2, nv1, nv2):
+def beta_disturbance(P, C, al1, al2, V, nq1, nq2, nv1, nv2):
     """``(ok, E1, E2)``: a bound on the true acceleration − β_r's command *averaged* over a
     step, enough for the step's end state and for every instant's position and speed change.
 
@@ -202,24 +251,24 @@ def beta_disturbance(P, al1, al2, V, nq1, nq2, nv1, nv2):
     mean under the weight ``(t − τ)`` the position integrates it with: that chord value is
     returned. (Charging ``F(δt)`` from the step's start counted the within-step motion
     twice over: the paper arm with ±10 % and noise had no tube at 1 ms because of it.)"""
-    ok, x1, x2, f1, f2 = pointwise_disturbance(P, al1, al2, V, nq1, nq2, nv1, nv2)
+    ok, x1, x2, f1, f2 = pointwise_disturbance(P, C, al1, al2, V, nq1, nq2, nv1, nv2)
     if not ok:
         return False, x1, x2
-    z1, z2 = _beta_bound(P, al1, al2, V, nq1, nq2, nv1, nv2, x1, x2, 0.0)
+    z1, z2 = _beta_bound(P, C, al1, al2, V, nq1, nq2, nv1, nv2, x1, x2, 0.0)
     return True, 0.5 * (z1 + f1), 0.5 * (z2 + f2)
 
 
 @njit(cache=True)
-def pointwise_disturbance(P, al1, al2, V, nq1, nq2, nv1, nv2):
+def pointwise_disturbance(P, C, al1, al2, V, nq1, nq2, nv1, nv2):
     """``(ok, x1, x2, f1, f2)``: the pointwise bound ``x`` :func:`beta_disturbance` rests on,
     with ``F(δt) = f ≤ x`` (the disturbance the within-step motion assumed), found by
     doubling a first guess; ``ok`` False when four doublings do not reach one."""
     dt = P[P_DT]
-    x1, x2 = _beta_bound(P, al1, al2, V, nq1, nq2, nv1, nv2, 0.0, 0.0, dt)
+    x1, x2 = _beta_bound(P, C, al1, al2, V, nq1, nq2, nv1, nv2, 0.0, 0.0, dt)
     for _ in range(4):
         x1 = 2.0 * x1 + 1e-12
         x2 = 2.0 * x2 + 1e-12
-        f1, f2 = _beta_bound(P, al1, al2, V, nq1, nq2, nv1, nv2, x1, x2, dt)
+        f1, f2 = _beta_bound(P, C, al1, al2, V, nq1, nq2, nv1, nv2, x1, x2, dt)
         if f1 <= x1 and f2 <= x2:
             return True, x1, x2, f1, f2
     return False, x1, x2, x1, x2
@@ -311,7 +360,13 @@ def map_inputs(P, b, lag, mq1, mq2, mv1, mv2):
     """What :func:`tube_map` takes for each joint of the boxes ``b`` (as in
     :func:`plan_step`): ``(ok, ns1, ns2, A1l, A1h, A2l, A2h, al1, al2, E1, E2)``, β_r's input
     error in ``s``, its braking box, the largest command in the box and the disturbance
-    bound there; ``ok`` False when the box cannot brake or the bound does not close."""
+    bound there, and the own shares ``R11``, ``R22`` it used; ``ok`` False when the box
+    cannot brake or the bound does not close.
+
+    The bound is taken over the postures the step's paths can reach (:func:`postures`):
+    first over every posture, whose pointwise bound ``x`` bounds every path's acceleration
+    by ``al + x`` and so its motion over the step; then over the box's ``q2`` widened by the
+    noise and that motion."""
     dt = P[P_DT]
     c = P[P_TCB]
     kb = P[P_KBUF] / dt
@@ -332,9 +387,15 @@ def map_inputs(P, b, lag, mq1, mq2, mv1, mv2):
     al2 = max(abs(_smax(-c * (b[6] - ns2) / dt, A2l, A2h)), abs(_smin(-c * (b[7] + ns2) / dt, A2l, A2h)))
     dok = False
     E1 = E2 = 0.0
+    C = all_postures(P)
     if llo > 0.0:
-        dok, E1, E2 = beta_disturbance(P, al1, al2, max(V1, V2), nq1, nq2, nv1, nv2)
-    return dok, ns1, ns2, A1l, A1h, A2l, A2h, al1, al2, E1, E2
+        V = max(V1, V2)
+        dok, x1, x2, _, _ = pointwise_disturbance(P, C, al1, al2, V, nq1, nq2, nv1, nv2)
+        if dok:
+            reach = V2 * dt + 0.5 * (al2 + x2) * dt * dt
+            C = postures(P, b[4] - nq2 - reach, b[5] + nq2 + reach)
+            dok, E1, E2 = beta_disturbance(P, C, al1, al2, V, nq1, nq2, nv1, nv2)
+    return dok, ns1, ns2, A1l, A1h, A2l, A2h, al1, al2, E1, E2, C[0], C[3]
 
 
 @njit(cache=True)
@@ -343,7 +404,8 @@ def plan_step(P, b, lag, mq1, mq2, mv1, mv2, mg):
     updated in place). ``lag``: β_r's input is a measurement one step old, off the true state
     by the noise plus the last step's motion ``(mq, mv)``. Returns ``(ok, mq1, mq2, mv1, mv2)``,
     the motion over this step."""
-    dok, ns1, ns2, A1l, A1h, A2l, A2h, al1, al2, E1, E2 = map_inputs(P, b, lag, mq1, mq2, mv1, mv2)
+    dok, ns1, ns2, A1l, A1h, A2l, A2h, al1, al2, E1, E2, R11, R22 = map_inputs(P, b, lag, mq1, mq2,
+                                                                              mv1, mv2)
     if not dok:
         return False, 0.0, 0.0, 0.0, 0.0
     # a loop over the joints, not two calls with the constants 0 and 1 (numba compiles a
@@ -352,8 +414,8 @@ def plan_step(P, b, lag, mq1, mq2, mv1, mv2, mg):
     m1 = m2 = w1 = w2 = 0.0
     for i in range(2):
         k = 4 * i
-        ns, E, Al, Ah, R, al = ((ns1, E1, A1l, A1h, P[P_TR11], al1) if i == 0
-                                else (ns2, E2, A2l, A2h, P[P_TR22], al2))
+        ns, E, Al, Ah, R, al = ((ns1, E1, A1l, A1h, R11, al1) if i == 0
+                                else (ns2, E2, A2l, A2h, R22, al2))
         oki, b[k], b[k + 1], b[k + 2], b[k + 3], m, w = tube_map(
             P, i, b[k], b[k + 1], b[k + 2], b[k + 3], ns, E, Al, Ah, mg, R, al)
         ok = ok and oki
@@ -424,7 +486,7 @@ def tube_plan(P, ql1, qh1, vl1, vh1, ql2, qh2, vl2, vh2, lag, mq1, mq2, mv1, mv2
 
 
 @njit(cache=True, inline="always")
-def _path_bound(P, a1, a2, V, rq1, rq2, rv1, rv2, x1, x2):
+def _path_bound(P, C, a1, a2, V, rq1, rq2, rv1, rv2, x1, x2):
     """:func:`enclose_step`'s bound on the true path's acceleration minus the model path's,
     assuming it is at most ``x`` over the step (model accelerations ``|a|`` at the start)."""
     dt = P[P_DT]
@@ -436,11 +498,11 @@ def _path_bound(P, a1, a2, V, rq1, rq2, rv1, rv2, x1, x2):
         W = V + (max(a1 + s1, a2 + s2) + max(x1, x2)) * dt
         d1, d2 = _torque_error(P, W * dt + rq1, W * dt + rq2, (a1 + s1 + x1) * dt + rv1,
                                (a2 + s2 + x2) * dt + rv2, a1, a2, W)
-        s1, s2 = _accel_error(P, d1, d2, 1.0)
-    e1, e2 = _dev(P, a1 + s1, a2 + s2, W)
+        s1, s2 = _accel_error(C, d1, d2, 1.0)
+    e1, e2 = _dev(C, a1 + s1, a2 + s2, W)
     d1, d2 = _torque_error(P, rq1 + rv1 * dt + 0.5 * x1 * dt * dt, rq2 + rv2 * dt + 0.5 * x2 * dt * dt,
                            rv1 + x1 * dt, rv2 + x2 * dt, a1 + s1, a2 + s2, W)
-    g1, g2 = _accel_error(P, d1, d2, 1.0)
+    g1, g2 = _accel_error(C, d1, d2, 1.0)
     return e1 + g1, e2 + g2
 
 
@@ -463,16 +525,26 @@ def enclose_step(P, q1, q2, v1, v2, rq1, rq2, rv1, rv2, t1, t2):
     # the true path against the model's from the centre: accelerations differ by the plant's
     # deviation plus the model's sensitivity to the path error (the model's own acceleration
     # moving over the step is followed by the integration); a bound x with F(x) ≤ x (F:
-    # that sum for a path error grown at x) bounds it over the whole step
-    x1, x2 = _path_bound(P, a1, a2, V, rq1, rq2, rv1, rv2, 0.0, 0.0)
+    # that sum for a path error grown at x) bounds it over the whole step. First over every
+    # posture; the true path then stays within that bound's radius of the model path's q2
+    # range, over which the bound is taken again (guard.tube.postures)
+    C = all_postures(P)
     ok = False
-    for _ in range(4):
-        x1 = 2.0 * x1 + 1e-12
-        x2 = 2.0 * x2 + 1e-12
-        f1, f2 = _path_bound(P, a1, a2, V, rq1, rq2, rv1, rv2, x1, x2)
-        if f1 <= x1 and f2 <= x2:
-            ok = True
+    for rnd in range(2):
+        x1, x2 = _path_bound(P, C, a1, a2, V, rq1, rq2, rv1, rv2, 0.0, 0.0)
+        ok = False
+        for _ in range(4):
+            x1 = 2.0 * x1 + 1e-12
+            x2 = 2.0 * x2 + 1e-12
+            f1, f2 = _path_bound(P, C, a1, a2, V, rq1, rq2, rv1, rv2, x1, x2)
+            if f1 <= x1 and f2 <= x2:
+                ok = True
+                break
+        if not ok:
             break
+        if rnd == 0:
+            r2 = rq2 + rv2 * dt + 0.5 * x2 * dt * dt
+            C = postures(P, lo2 - r2, hi2 + r2)
     RQ1 = rq1 + rv1 * dt + 0.5 * x1 * dt * dt
     RQ2 = rq2 + rv2 * dt + 0.5 * x2 * dt * dt
     RV1 = rv1 + x1 * dt
@@ -558,12 +630,43 @@ def _coefficients(P, arm, lo, hi) -> dict:
 _COEFF_CACHE: dict = {}
 
 
+def _cell_coefficients(P, arm, lo, hi, whole) -> tuple:
+    """The same bounds per cell of joint 2's range (rows of :data:`CELL_FIELDS`), cached
+    like :func:`_coefficients`; ``whole`` the bounds over every posture
+    (:func:`guard.enclosure.deviation_bounds`' keys)."""
+    key = ("cells",) + (tuple(float(P[f]) for f in _COEFF_FIELDS), arm, lo, hi)
+    hit = _COEFF_CACHE.get(key)
+    if hit is None:
+        if len(_COEFF_CACHE) >= 64:
+            _COEFF_CACHE.pop(next(iter(_COEFF_CACHE)))
+        hit = _COEFF_CACHE[key] = _scan_cells(P, arm, lo, hi, whole)
+    return hit
+
+
+def _scan_cells(P, arm, lo, hi, whole) -> tuple:
+    qmin = (P[P_QMIN1], P[P_QMIN2])
+    qmax = (P[P_QMAX1], P[P_QMAX2])
+    # the same per cell of joint 2's range (any q1): each an upper bound over its cell, and
+    # so is the bound over every posture, so the smaller of the two is kept; the search per
+    # cell stops at 2 % (its budget runs out first near the worst cell, where the global
+    # bound is the tighter)
+    edges = np.linspace(qmin[1], qmax[1], TUBE_CELLS + 1)
+    cells = []
+    for a, b in zip(edges[:-1], edges[1:]):
+        c = deviation_bounds(arm, lo, hi, (qmin[0], a), (qmax[0], b), tol=0.02, budget=10_000)
+        c = {k: min(v, whole[k]) for k, v in c.items()}
+        fm = max(1.0, c["PMI11"] / c["MI11"], c["PMI12"] / c["MI12"],
+                 c["PMI22"] / c["MI22"]) * (1 + 2.0 ** -50)
+        cells.append(tuple(fm if k == "FM" else c[k] for k in CELL_FIELDS))
+    return tuple(cells)
+
+
 def _scan_coefficients(P, arm, lo, hi) -> dict:
     qmin = (P[P_QMIN1], P[P_QMIN2])
     qmax = (P[P_QMAX1], P[P_QMAX2])
     # the deviations and |M⁻¹| bounds: sound (interval branch and bound, guard.enclosure)
     en = deviation_bounds(arm, lo, hi, qmin, qmax)
-    out = {"a1_0": en["R11"], "a2_0": en["R12"], "a1_1": en["R21"], "a2_1": en["R22"],
+    out = {"whole": en, "a1_0": en["R11"], "a2_0": en["R12"], "a1_1": en["R21"], "a2_1": en["R22"],
            "cor_0": en["C1"], "cor_1": en["C2"], "g_0": en["G1"], "g_1": en["G2"],
            "minv": (en["MI11"], en["MI12"], en["MI22"]),
            # a plant's |M⁻¹| entries against the model's: the largest ratio of the bounds,
@@ -772,6 +875,12 @@ def _buffers(P, lag):
     return best
 
 
+def _write_cells(P, rows) -> None:
+    for c, row in enumerate(rows):
+        for j, v in enumerate(row):
+            P[P_TQ[c, j]] = v
+
+
 def fill_tube(P: np.ndarray, arm, lo, hi, delay_steps: int = -1) -> None:
     """Write the robust certificate's fields of ``P`` (``P_T*``, ``P_KBUF``, ``P_BUF*``).
 
@@ -793,6 +902,10 @@ def fill_tube(P: np.ndarray, arm, lo, hi, delay_steps: int = -1) -> None:
     P[P_TG1], P[P_TG2] = co["g_0"], co["g_1"]
     P[P_TMI11], P[P_TMI12], P[P_TMI22] = co["minv"]
     P[P_TFM] = co["fm"]
+    # every cell at the bound over every posture while the tube is searched for; once one
+    # verifies, the bounds per cell (~5 s of interval search; none is spent on a box that
+    # has no tube). The terminal sets stay proven: the map only shrinks with the bounds
+    _write_cells(P, [tuple(all_postures(P))] * TUBE_CELLS)
     # the shape of β_r's braking box: each joint's reach at rest over every posture
     slack1 = P[P_TMAX1] - co["G1"]
     slack2 = P[P_TMAX2] - co["G2"]
@@ -807,6 +920,7 @@ def fill_tube(P: np.ndarray, arm, lo, hi, delay_steps: int = -1) -> None:
     if best is None:
         return
     _, P[P_TCB], kd, Y, gs, lg = best
+    _write_cells(P, _cell_coefficients(P, arm, lo, hi, co["whole"]))
     P[P_KBUF] = kd
     P[P_BUF[0]], P[P_BUF[1]] = P[P_MGRID] + Y
     gs = _widest_terminal_set(P, False, *gs[1:])

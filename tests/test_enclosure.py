@@ -179,3 +179,37 @@ def test_sound_bounds_let_the_tube_verify_at_ten_percent():
     lo, hi = param_box(PAPER_ARM, GuardParams(param_uncertainty=0.1))
     en = E.deviation_bounds(PAPER_ARM, lo, hi, PAPER_HIGH.q_min, PAPER_HIGH.q_max)
     assert P[L.P_TR21] == en["R21"] and P[L.P_TC2] == en["C2"]
+
+
+@pytest.mark.parametrize("k", [0, 2])
+def test_the_tube_bounds_per_cell_of_joint_2_hold_against_dense_sampling(k):
+    """The tube's bounds per cell of joint 2's range (``P_TQ``, :func:`guard.tube.postures`)
+    hold against sampling over that cell (corners and interior plants, q1 over its whole
+    range), its plant factor times the model's ``|M⁻¹|`` bounds the plants' and, being
+    local, they are below the bound over every posture where the inertia couples least.
+    A guard with a tube carries them (one without keeps the bound over every posture)."""
+    from guard import tube as T
+    arm, lim, gp = BOXES[k]
+    P = param_vector(arm, lim, 0.001, gp)
+    lo, hi = param_box(arm, gp)
+    whole = T._coefficients(P, arm, lo, hi)["whole"]
+    cells = T._cell_coefficients(P, arm, lo, hi, whole)
+    whole["FM"] = P[L.P_TFM]
+    stored = [[P[L.P_TQ[c, j]] for j in range(len(L.CELL_FIELDS))] for c in range(L.TUBE_CELLS)]
+    if P[L.P_TOK]:
+        assert np.array_equal(stored, cells)
+    else:
+        assert all(row == [whole[n] for n in L.CELL_FIELDS] for row in stored)
+    edges = np.linspace(lim.q_min[1], lim.q_max[1], L.TUBE_CELLS + 1)
+    rng = np.random.default_rng(3)
+    below = 0
+    for c in (0, 3, L.TUBE_CELLS // 2, L.TUBE_CELLS - 1):
+        cell = Limits(q_min=(lim.q_min[0], edges[c]), q_max=(lim.q_max[0], edges[c + 1]))
+        sampled = _sampled(arm, cell, lo, hi, rng, n_plants=20, n_q=9)
+        got = dict(zip(L.CELL_FIELDS, cells[c]))
+        for name in L.CELL_FIELDS[:-1]:
+            assert sampled[name] <= got[name] <= whole[name], (c, name, sampled[name], got[name])
+        for j in ("11", "12", "22"):
+            assert sampled["PMI" + j] <= got["FM"] * got["MI" + j], (c, j)
+        below += got["R21"] < 0.5 * whole["R21"]
+    assert below >= 1

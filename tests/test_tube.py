@@ -352,7 +352,6 @@ def _map_escapes(P, share, rng, boxes=200, paths=100):
     and a disturbance as large as the map allows at its own command, that leave the box
     :func:`guard.tube.tube_map` gives them (its own-share argument taken with ``share`` × R)."""
     dt, c, kb, mg = P[L.P_DT], P[L.P_TCB], P[L.P_KBUF] / P[L.P_DT], P[L.P_MGRID]
-    R = (P[L.P_TR11], P[L.P_TR22])
     qmin, qmax = (P[L.P_QMIN1], P[L.P_QMIN2]), (P[L.P_QMAX1], P[L.P_QMAX2])
     buf = (P[L.P_BUF1], P[L.P_BUF2])
     escapes = 0
@@ -370,7 +369,7 @@ def _map_escapes(P, share, rng, boxes=200, paths=100):
         ok, *x = T.map_inputs(P, b, lag, *mq, *mv)
         if not ok:
             continue
-        ns, A, al, E = x[0:2], (x[2:4], x[4:6]), x[6:8], x[8:10]
+        ns, A, al, E, R = x[0:2], (x[2:4], x[4:6]), x[6:8], x[8:10], x[10:12]
         okm, nql, nqh, nsl, nsh, _, _ = T.tube_map(P, i, *b[4 * i:4 * i + 4], ns[i], E[i], *A[i], mg,
                                                    share * R[i], al[i])
         ts = np.linspace(0.0, dt, 41)
@@ -400,18 +399,18 @@ def test_the_map_holds_every_path_charged_at_its_own_command():
     assert _map_escapes(P, 2.0, np.random.default_rng(5)) > 0
 
 
-def _disturbance_draws(P, lim, dt, rng, n):
+def _disturbance_draws(P, C, lim, dt, rng, n):
     """Random inputs of :func:`guard.tube.beta_disturbance` (braking commands, speed, input
-    errors) where it has a bound: ``(al, V, nq, nv, E, x)``, ``x`` the pointwise bound its
-    chord rests on."""
+    errors) where it has a bound on the postures of ``C``: ``(al, V, nq, nv, E, x)``, ``x``
+    the pointwise bound its chord rests on."""
     for _ in range(n):
         al = rng.uniform(0, 1, 2) * np.array([P[L.P_TACC1], P[L.P_TACC2]])
         V = rng.uniform(0, 1) * max(lim.v_max)
         nq = P[L.P_NQ] + rng.uniform(0, 1, 2) * V * dt
         nv = P[L.P_NDQ] + rng.uniform(0, 0.2, 2) * al * dt
-        ok, E1, E2 = T.beta_disturbance(P, al[0], al[1], V, nq[0], nq[1], nv[0], nv[1])
+        ok, E1, E2 = T.beta_disturbance(P, C, al[0], al[1], V, nq[0], nq[1], nv[0], nv[1])
         if ok:
-            _, x1, x2, _, _ = T.pointwise_disturbance(P, al[0], al[1], V, *nq, *nv)
+            _, x1, x2, _, _ = T.pointwise_disturbance(P, C, al[0], al[1], V, *nq, *nv)
             yield al, V, nq, nv, np.array([E1, E2]), np.array([x1, x2])
 
 
@@ -423,19 +422,21 @@ def test_the_own_share_paired_with_a_smaller_command_still_bounds_it(k):
     # the own share taken off, it is not a bound
     lim, dt, declared = CASES[k]
     P = param_vector(PAPER_ARM, lim, dt, GuardParams(**declared))
-    R = np.array([P[L.P_TR11], P[L.P_TR22]])
-    assert np.all(R > 0)
     rng = np.random.default_rng(11)
     checked = over = 0
-    for al, V, nq, nv, E, (x1, x2) in _disturbance_draws(P, lim, dt, rng, 300):
-        for i in range(2):
-            a = al.copy()
-            a[i] = rng.uniform(0, 1) * al[i]
-            args = (P, a[0], a[1], V, nq[0], nq[1], nv[0], nv[1], x1, x2)
-            at_a = 0.5 * (np.array(T._beta_bound(*args, 0.0)) + np.array(T._beta_bound(*args, dt)))
-            assert at_a[i] <= E[i] - R[i] * (al[i] - a[i]) + 1e-12 * E[i]
-            over += at_a[i] > E[i] - 2.0 * R[i] * (al[i] - a[i]) + 1e-12 * E[i]
-            checked += 1
+    # over every posture and over one cell of joint 2's range (as map_inputs takes them)
+    for C in (T.all_postures(P), T.postures(P, 0.3, 0.45)):
+        R = np.array([C[0], C[3]])
+        assert np.all(R > 0)
+        for al, V, nq, nv, E, (x1, x2) in _disturbance_draws(P, C, lim, dt, rng, 150):
+            for i in range(2):
+                a = al.copy()
+                a[i] = rng.uniform(0, 1) * al[i]
+                args = (P, C, a[0], a[1], V, nq[0], nq[1], nv[0], nv[1], x1, x2)
+                at_a = 0.5 * (np.array(T._beta_bound(*args, 0.0)) + np.array(T._beta_bound(*args, dt)))
+                assert at_a[i] <= E[i] - R[i] * (al[i] - a[i]) + 1e-12 * E[i]
+                over += at_a[i] > E[i] - 2.0 * R[i] * (al[i] - a[i]) + 1e-12 * E[i]
+                checked += 1
     assert checked >= 200 and over > checked // 2
 
 
@@ -449,8 +450,9 @@ def test_the_mean_in_step_disturbance_bounds_every_instant(k):
     rng = np.random.default_rng(7)
     t = np.linspace(0.0, dt, 401)
     checked = 0
-    for al, V, nq, nv, E, x in _disturbance_draws(P, lim, dt, rng, 150):
-        F = np.array([T._beta_bound(P, al[0], al[1], V, nq[0], nq[1], nv[0], nv[1], *x, ti)
+    C = T.all_postures(P)
+    for al, V, nq, nv, E, x in _disturbance_draws(P, C, lim, dt, rng, 150):
+        F = np.array([T._beta_bound(P, C, al[0], al[1], V, nq[0], nq[1], nv[0], nv[1], *x, ti)
                       for ti in t])
         assert np.all(np.diff(F, axis=0) >= -1e-12 * F.max())          # nondecreasing
         assert np.all(np.diff(F, 2, axis=0) >= -1e-9 * F.max())        # convex
