@@ -543,7 +543,9 @@ def enclose_step(P, q1, q2, v1, v2, rq1, rq2, rv1, rv2, t1, t2):
         if not ok:
             break
         if rnd == 0:
-            r2 = rq2 + rv2 * dt + 0.5 * x2 * dt * dt
+            # (the model path's range is taken on the integration grid, between whose
+            # points it reaches at most the grid margin further)
+            r2 = rq2 + rv2 * dt + 0.5 * x2 * dt * dt + P[P_MGRID]
             C = postures(P, lo2 - r2, hi2 + r2)
     RQ1 = rq1 + rv1 * dt + 0.5 * x1 * dt * dt
     RQ2 = rq2 + rv2 * dt + 0.5 * x2 * dt * dt
