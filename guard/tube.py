@@ -189,21 +189,12 @@ def postures(P, q2l, q2h):
     if not (f0 == f0 and f1 == f1):
         i0 = 0
         i1 = K - 1
-    r11 = r12 = r21 = r22 = c1 = c2 = g1 = g2 = mi11 = mi12 = mi22 = fm = 0.0
+    acc = np.zeros(len(CELL_FIELDS))
     for c in range(i0, i1 + 1):
-        r11 = max(r11, P[P_TQ[c, 0]])
-        r12 = max(r12, P[P_TQ[c, 1]])
-        r21 = max(r21, P[P_TQ[c, 2]])
-        r22 = max(r22, P[P_TQ[c, 3]])
-        c1 = max(c1, P[P_TQ[c, 4]])
-        c2 = max(c2, P[P_TQ[c, 5]])
-        g1 = max(g1, P[P_TQ[c, 6]])
-        g2 = max(g2, P[P_TQ[c, 7]])
-        mi11 = max(mi11, P[P_TQ[c, 8]])
-        mi12 = max(mi12, P[P_TQ[c, 9]])
-        mi22 = max(mi22, P[P_TQ[c, 10]])
-        fm = max(fm, P[P_TQ[c, 11]])
-    return r11, r12, r21, r22, c1, c2, g1, g2, mi11, mi12, mi22, fm
+        for j in range(len(CELL_FIELDS)):
+            acc[j] = max(acc[j], P[P_TQ[c, j]])
+    return (acc[0], acc[1], acc[2], acc[3], acc[4], acc[5], acc[6], acc[7], acc[8], acc[9],
+            acc[10], acc[11])
 
 
 @njit(cache=True, inline="always")

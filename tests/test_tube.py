@@ -112,6 +112,16 @@ def test_step_enclosure_holds_the_true_next_state(case):
     assert worst <= 1.0, f"true next state {worst:.3f} radii from the centre"
 
 
+def _beta_r_step(P, Pt, q, v, prev, lag, rng, extreme):
+    """One held step of β_r on the true plant ``Pt`` from ``(q, v)``, its torque computed at
+    a measurement of ``prev`` (one step late) or of ``(q, v)``: the next ``(q, v, prev)``."""
+    src = prev if lag else (q, v)
+    nq_, nv_ = _noise(P, rng, extreme)
+    t = T.tube_torque(P, src[0][0] + nq_[0], src[0][1] + nq_[1], src[1][0] + nv_[0], src[1][1] + nv_[1])
+    z = zoh_step(Pt, q[0], q[1], v[0], v[1], t[0], t[1], P[L.P_DT], int(P[L.P_NSUB]))
+    return np.array(z[:2]), np.array(z[2:4]), (q, v)
+
+
 def _in(b, q, v, P):
     kb = P[L.P_KBUF] / P[L.P_DT]
     s1 = v[0] + kb * T.depth(P, q[0], 0)
@@ -125,7 +135,6 @@ def _in(b, q, v, P):
 def test_the_tube_holds_every_sampled_true_path(case, lag):
     lim, dt, declared, P = case
     rng = np.random.default_rng(2 + lag)
-    nsub = int(P[L.P_NSUB])
     kb = P[L.P_KBUF] / dt
     plants = _true_vectors(lim, dt, declared, rng, n=2)
     checked = 0
@@ -181,13 +190,7 @@ def test_the_tube_holds_every_sampled_true_path(case, lag):
                         assert _in(box, q, v, P), f"trial {trial} step {j}: left the terminal set"
                     else:
                         break
-                    src = prev if lag else (q, v)
-                    nq_, nv_ = _noise(P, rng, extreme)
-                    t = T.tube_torque(P, src[0][0] + nq_[0], src[0][1] + nq_[1],
-                                      src[1][0] + nv_[0], src[1][1] + nv_[1])
-                    prev = (q, v)
-                    z = zoh_step(Pt, q[0], q[1], v[0], v[1], t[0], t[1], dt, nsub)
-                    q, v = np.array(z[:2]), np.array(z[2:4])
+                    q, v, prev = _beta_r_step(P, Pt, q, v, prev, lag, rng, extreme)
     assert checked > 1000, "too few paths were checked"
 
 
@@ -237,7 +240,6 @@ def test_every_path_from_a_rung_of_the_funnel_stays_inside_and_ends_in_the_termi
     plants = _true_vectors(lim, dt, declared, rng, n=2)
     mg = P[L.P_MGRID]
     kb = P[L.P_KBUF] / dt
-    nsub = int(P[L.P_NSUB])
     S0 = np.array([P[L.P_TSL1], P[L.P_TSL2]] if lag else [P[L.P_TS1], P[L.P_TS2]])
     lo, hi = np.array(lim.q_min) + mg, np.array(lim.q_max) - mg
     for k in sorted({1, n // 2, n - 1}):
@@ -274,13 +276,7 @@ def test_every_path_from_a_rung_of_the_funnel_stays_inside_and_ends_in_the_termi
                     assert _in(boxes[j], q, v, P), f"rung {k}, path {path}, step {j}: outside the box"
                 else:
                     assert np.all(q >= lo) and np.all(q <= hi), f"rung {k}, path {path}, step {j}: outside"
-                src = prev if lag else (q, v)
-                nq_, nv_ = _noise(P, rng, extreme)
-                t = T.tube_torque(P, src[0][0] + nq_[0], src[0][1] + nq_[1],
-                                  src[1][0] + nv_[0], src[1][1] + nv_[1])
-                prev = (q, v)
-                z = zoh_step(Pt, q[0], q[1], v[0], v[1], t[0], t[1], dt, nsub)
-                q, v = np.array(z[:2]), np.array(z[2:4])
+                q, v, prev = _beta_r_step(P, Pt, q, v, prev, lag, rng, extreme)
             box = [lo[0], hi[0], -S0[0], S0[0], lo[1], hi[1], -S0[1], S0[1]]
             assert _in(box, q, v, P), f"rung {k}, path {path}: not in the terminal sets at the end"
 
