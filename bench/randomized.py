@@ -65,7 +65,12 @@ def entry_from_unit(x, t_end: float = 3.0, masters=("gauss-seidel",), dts=DTS) -
     master = masters[min(int(d["master"] * len(masters)), len(masters) - 1)]
     prof = PROFILE_NAMES[min(int(d["profile"] * len(PROFILE_NAMES)), len(PROFILE_NAMES) - 1)]
     ref = _PROFILES[prof]([d[f"shape{i}"] for i in range(1, 7)], limits, t_end)
-    q0, dq0 = _start(d, arm, limits, dt, master, make_reference(**ref))
+    q0, dq0, ok = _start(d, arm, limits, dt, master, make_reference(**ref))
+    if not ok:
+        # no rest posture survives the Jacobi master's uncontrolled first step (a heavy
+        # vertical arm at a long δt): the scenario keeps its arm under Gauss–Seidel
+        master = "gauss-seidel"
+        q0, dq0, _ = _start(d, arm, limits, dt, master, make_reference(**ref))
     return {"description": f"randomized: {prof}, g = {arm.g:g}, {master}",
             "arm": {k: getattr(arm, k) for k in ("m1", "m2", "l1", "l2", "lc1", "lc2", "I1", "I2", "g")},
             "limits": {"q_min": list(limits.q_min), "q_max": list(limits.q_max),
@@ -161,19 +166,24 @@ def _start(d, arm, lim: Limits, dt, master, refobj):
               and all(abs(r0[1][i]) < 0.95 * lim.v_max[i] for i in range(2))
               and stoppable(arm, lim, dt, r0[0], r0[1]))
     if on_ref:
-        return [float(v) for v in r0[0]], [float(v) for v in r0[1]]
+        return [float(v) for v in r0[0]], [float(v) for v in r0[1]], True
     # At rest. Under a Jacobi master the plant holds its start torque (0) over the first
     # step, which no guard controls: a vertical arm at 20 ms can fall too far in it. Such
-    # a start is infeasible for any guard, so another rest posture is drawn (seeded by x).
+    # a start is infeasible for any guard, so another rest posture is drawn (seeded by x),
+    # then a grid of them tried, nearest the first draw first; ``ok`` False when none is
+    # (sweep seed 232 drew one such arm: the 50 draws had fallen through to an infeasible
+    # start, and the guard was charged with the violation the first step made).
     lag = 1 if master == "jacobi" else 0
     u = [d["q0_1"], d["q0_2"]]
     rng = np.random.default_rng(int(d["q0_1"] * 1e9) + int(d["q0_2"] * 1e6))
-    for _ in range(50):
-        q0 = [_lerp(u[i], lim.q_min[i] + 0.01, lim.q_max[i] - 0.01) for i in range(2)]
+    draws = [u] + [list(rng.random(2)) for _ in range(49)]
+    grid = sorted(((a, b) for a in np.linspace(0, 1, 17) for b in np.linspace(0, 1, 17)),
+                  key=lambda g: (g[0] - u[0]) ** 2 + (g[1] - u[1]) ** 2)
+    for w in draws + grid:
+        q0 = [_lerp(w[i], lim.q_min[i] + 0.01, lim.q_max[i] - 0.01) for i in range(2)]
         if stoppable(arm, lim, dt, q0, (0.0, 0.0), lags=(lag,)):
-            break
-        u = list(rng.random(2))
-    return q0, [0.0, 0.0]
+            return q0, [0.0, 0.0], True
+    return q0, [0.0, 0.0], False
 
 
 def stoppable(arm, limits, dt, q, dq, lags=(0, 1)) -> bool:

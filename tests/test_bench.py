@@ -342,3 +342,17 @@ def test_uncertain_scenarios_put_the_plant_in_the_declared_box_whatever_the_work
         assert np.allclose(e["limits"]["tau_max"], np.array(exact[name]["limits"]["tau_max"]) * 1.1 ** 3,
                            rtol=1e-5)
     assert corners == 2
+
+
+def test_a_start_no_guard_can_save_is_never_drawn():
+    # sweep seed 232, scenario 784: a heavy vertical arm at 20 ms under Jacobi, whose 50
+    # drawn rest postures all fell too fast over the master's uncontrolled first step; the
+    # last of them was kept and the guard charged with a 0.043 rad violation. Every start
+    # drawn now survives that step (a grid of postures is tried, then Gauss–Seidel)
+    from bench.randomized import random_entries, stoppable
+    from guard.params import ArmParams, Limits
+    e = random_entries(785, seed=232, masters=("gauss-seidel", "jacobi"))["random-232-784"]
+    arm = ArmParams(**e["arm"])
+    lim = Limits(**{k: tuple(v) for k, v in e["limits"].items()})
+    lags = (1,) if e["master"] == "jacobi" else (0,)
+    assert stoppable(arm, lim, e["dt"], e["q0"], e["dq0"], lags=lags)
