@@ -611,29 +611,30 @@ def _coefficients(P, arm, lo, hi) -> dict:
 
     They do not depend on δt: kept per model, limits and box, so that a guard rebuilt for
     another step (an FMU whose host steps by another size) does not search again."""
-    key = (tuple(float(P[f]) for f in _COEFF_FIELDS), arm, lo, hi)
+    return dict(_cached(("whole", P, arm, lo, hi), lambda: _scan_coefficients(P, arm, lo, hi)))
+
+
+_COEFF_CACHE: dict = {}
+
+
+def _cached(what, scan):
+    """``scan()``, kept per ``what`` = (kind, ``P``, model, box corners): the fields of ``P``
+    it reads (:data:`_COEFF_FIELDS`), not δt; the oldest of 64 entries makes room."""
+    kind, P, arm, lo, hi = what
+    key = (kind, tuple(float(P[f]) for f in _COEFF_FIELDS), arm, lo, hi)
     hit = _COEFF_CACHE.get(key)
     if hit is None:
         if len(_COEFF_CACHE) >= 64:
             _COEFF_CACHE.pop(next(iter(_COEFF_CACHE)))
-        hit = _COEFF_CACHE[key] = _scan_coefficients(P, arm, lo, hi)
-    return dict(hit)
-
-
-_COEFF_CACHE: dict = {}
+        hit = _COEFF_CACHE[key] = scan()
+    return hit
 
 
 def _cell_coefficients(P, arm, lo, hi, whole) -> tuple:
     """The same bounds per cell of joint 2's range (rows of :data:`CELL_FIELDS`), cached
     like :func:`_coefficients`; ``whole`` the bounds over every posture
     (:func:`guard.enclosure.deviation_bounds`' keys)."""
-    key = ("cells",) + (tuple(float(P[f]) for f in _COEFF_FIELDS), arm, lo, hi)
-    hit = _COEFF_CACHE.get(key)
-    if hit is None:
-        if len(_COEFF_CACHE) >= 64:
-            _COEFF_CACHE.pop(next(iter(_COEFF_CACHE)))
-        hit = _COEFF_CACHE[key] = _scan_cells(P, arm, lo, hi, whole)
-    return hit
+    return _cached(("cells", P, arm, lo, hi), lambda: _scan_cells(P, arm, lo, hi, whole))
 
 
 def _scan_cells(P, arm, lo, hi, whole) -> tuple:

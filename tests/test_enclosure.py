@@ -192,7 +192,7 @@ def test_the_tube_bounds_per_cell_of_joint_2_hold_against_dense_sampling(k):
     arm, lim, gp = BOXES[k]
     P = param_vector(arm, lim, 0.001, gp)
     lo, hi = param_box(arm, gp)
-    whole = T._coefficients(P, arm, lo, hi)["whole"]
+    whole = dict(T._coefficients(P, arm, lo, hi)["whole"])  # a copy: the cache keeps its own
     cells = T._cell_coefficients(P, arm, lo, hi, whole)
     whole["FM"] = P[L.P_TFM]
     stored = [[P[L.P_TQ[c, j]] for j in range(len(L.CELL_FIELDS))] for c in range(L.TUBE_CELLS)]
