@@ -245,8 +245,9 @@ def _feasible_for_the_box(e: dict, u: float) -> None:
     lim = {**lim, "tau_max": [_r(t * (1 + u) ** 3, 6) for t in lim["tau_max"]]}
     e["limits"] = lim
     arm = ArmParams(**e["arm"])
+    # the rollout reads none of the tube's bounds per cell: not searched (~80 % of a build)
     P = param_vector(arm, Limits(**{k: tuple(v) for k, v in lim.items()}), e["dt"],
-                     GuardParams(**e["guard"]))
+                     GuardParams(**e["guard"]), tube_cells=False)
     lags = (0, 1) if e["master"] == "jacobi" else (0,)
     q, dq = e["q0"], e["dq0"]
     if any(dq) and not all(rollout(P, *q, *dq, lag, 0.0, 0.0)[0] for lag in lags):

@@ -196,12 +196,15 @@ def safe_torque(P, q, dq) -> np.ndarray:
 
 
 def param_vector(arm: ArmParams, limits: Limits, dt: float,
-                 params: GuardParams | None = None) -> np.ndarray:
+                 params: GuardParams | None = None, tube_cells: bool = True) -> np.ndarray:
     """The numba kernels' parameter vector (layout in :mod:`guard.layout`).
 
     Every tuning field comes from ``params`` (the :class:`GuardParams` defaults when
     ``None``); margins left ``None`` there follow :func:`default_margins`. Baselines build
-    theirs here too, so all methods share one model and one nominal law.
+    theirs here too, so all methods share one model and one nominal law. ``tube_cells``
+    False skips the tube's bounds per cell of joint 2's range (:func:`guard.tube.fill_tube`;
+    ~80 % of a robust build): for a caller that reads only the worst-case rollout's fields,
+    which do not depend on them (the scenario generator's start check).
     """
     params = params or GuardParams()
     m_hard, m_stop = default_margins(arm, limits, dt)
@@ -246,7 +249,7 @@ def param_vector(arm: ArmParams, limits: Limits, dt: float,
     P[L.P_LSITER] = 5
     P[L.P_ROLLOUT] = 1.0
     P[L.P_MSLACK] = 1e-8
-    fill_robust(P, arm, params)
+    fill_robust(P, arm, params, tube_cells)
     return P
 
 

@@ -95,9 +95,11 @@ def _buffer_depth(dr: float, dt: float, c: float, kb: float) -> float:
     return 1.25 * deepest
 
 
-def fill_robust(P: np.ndarray, arm: ArmParams, params: GuardParams) -> None:
+def fill_robust(P: np.ndarray, arm: ArmParams, params: GuardParams,
+                tube_cells: bool = True) -> None:
     """Write the uncertainty fields of the kernels' vector ``P`` (:mod:`guard.layout`);
-    leaves them zero for the exact-model guard."""
+    leaves them zero for the exact-model guard. ``tube_cells``: as
+    :func:`guard.tube.fill_tube`'s ``cells``."""
     if not params.robust:
         return
     blo, bhi = param_box(arm, params)
@@ -129,7 +131,7 @@ def fill_robust(P: np.ndarray, arm: ArmParams, params: GuardParams) -> None:
         # between): above it no posture lets a plan end drifting, so the deviations need
         # not be evaluated there
         P[P_VDRIFT[i]] = 1.25 * drift_speed(P, dr)
-    fill_tube(P, arm, blo, bhi, params.delay_steps)
+    fill_tube(P, arm, blo, bhi, params.delay_steps, tube_cells)
 
 
 @njit(cache=True, inline="always")

@@ -875,7 +875,7 @@ def _write_cells(P, rows) -> None:
             P[P_TQ[c, j]] = v
 
 
-def fill_tube(P: np.ndarray, arm, lo, hi, delay_steps: int = -1) -> None:
+def fill_tube(P: np.ndarray, arm, lo, hi, delay_steps: int = -1, cells: bool = True) -> None:
     """Write the robust certificate's fields of ``P`` (``P_T*``, ``P_KBUF``, ``P_BUF*``).
 
     ``arm`` the model, ``lo`` and ``hi`` the corners of the parameter box
@@ -884,7 +884,10 @@ def fill_tube(P: np.ndarray, arm, lo, hi, delay_steps: int = -1) -> None:
     ordering is unknown (−1), and a declared delay (≥ 1), whose prediction the tube does not
     enclose, gets no tube.
     Leaves ``P_TOK = 0`` (no robust action certified) when the torque limits cannot brake at
-    every posture, or no buffer depth gives terminal sets that verify.
+    every posture, or no buffer depth gives terminal sets that verify. ``cells`` False keeps
+    every cell at the bounds over every posture (a valid, looser tube, ~5× quicker to build):
+    the buffers, which the worst-case rollout reads too, are chosen before the cells and
+    are the same.
     """
     P[P_TOK] = 0.0
     if delay_steps > 0:
@@ -914,7 +917,8 @@ def fill_tube(P: np.ndarray, arm, lo, hi, delay_steps: int = -1) -> None:
     if best is None:
         return
     _, P[P_TCB], kd, Y, gs, lg = best
-    _write_cells(P, _cell_coefficients(P, arm, lo, hi, co["whole"]))
+    if cells:
+        _write_cells(P, _cell_coefficients(P, arm, lo, hi, co["whole"]))
     P[P_KBUF] = kd
     P[P_BUF[0]], P[P_BUF[1]] = P[P_MGRID] + Y
     gs = _widest_terminal_set(P, False, *gs[1:])

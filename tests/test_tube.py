@@ -460,3 +460,25 @@ def test_the_mean_in_step_disturbance_bounds_every_instant(k):
             assert np.all(mean <= E * (1 + 1e-12)) and np.all(wmean <= E * (1 + 1e-12))
         checked += 1
     assert checked >= 50
+
+
+def test_a_build_without_the_cells_differs_only_in_the_tubes_fields():
+    # The scenario generator's start check builds its vector without the per-cell bounds
+    # (80 % of a robust build) and runs only the worst-case rollout on it: every field that
+    # rollout reads must be the full build's, and its verdicts the same.
+    from guard.backup import rollout
+    tube_only = ("TQ", "TS", "TSL", "TMQ", "TMV", "FM", "NFUN")
+    names = [f[0] for f in L.PARAM_FIELDS]
+    rng = np.random.default_rng(3)
+    for lim, declared in ((PAPER_HIGH, GuardParams(param_uncertainty=0.1)),
+                          (PAPER_LOW, GuardParams(noise_q=1e-4, noise_dq=1e-3))):
+        full = param_vector(PAPER_ARM, lim, 2e-3, declared)
+        bare = param_vector(PAPER_ARM, lim, 2e-3, declared, tube_cells=False)
+        assert full[L.P_TOK] == 1.0 and bare[L.P_TOK] == 1.0
+        differ = {names[i] for i in np.nonzero(full != bare)[0]}
+        assert differ and all(n.startswith(tube_only) for n in differ), differ
+        for _ in range(20):
+            q = rng.uniform(lim.q_min, lim.q_max) * 0.9
+            v = rng.uniform(-1, 1, 2) * np.array(lim.v_max) * 0.3
+            for lag in (0, 1):
+                assert rollout(full, *q, *v, lag, 0.0, 0.0) == rollout(bare, *q, *v, lag, 0.0, 0.0)
