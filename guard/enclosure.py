@@ -449,7 +449,7 @@ def _supremum(box0: np.ndarray, C: np.ndarray, k: int, tol: float, budget: int) 
     supremum, unless ``budget`` box evaluations run out first (then looser, still an upper
     bound). ``best``, the largest value found at a point (a corner of the parameter box on a
     grid of postures, or a box's centre), is a lower bound of the supremum; every box whose
-    upper bound exceeds ``best (1 + tol)`` is bisected."""
+    upper bound exceeds ``best (1 + tol) +`` :data:`ABS_TOL` is bisected."""
     dims = [j for j in range(_ND) if _DEPENDS[k, j] and box0[2 * j + 1] > box0[2 * j]]
     # widths a split is judged against: a parameter's whole range, but a posture's
     # POSTURE_SCALE radians (the quantities turn with sin and cos of the posture, and a
@@ -475,7 +475,7 @@ def _supremum(box0: np.ndarray, C: np.ndarray, k: int, tol: float, budget: int) 
     while True:
         # a box that cannot exceed a value attained is dropped; one within tol of it is
         # kept (its bound counts) but not split further
-        close = hi <= best * (1.0 + tol)
+        close = hi <= best * (1.0 + tol) + ABS_TOL
         settled = max(settled, float(hi[close & (hi > best)].max(initial=0.0)))
         boxes, hi = boxes[~close], hi[~close]
         if boxes.shape[0] == 0 or used >= budget or not dims:
@@ -497,6 +497,12 @@ def _supremum(box0: np.ndarray, C: np.ndarray, k: int, tol: float, budget: int) 
         best = max(best, float(lo.max()))
     return max(best, settled, float(hi.max(initial=0.0)))
 
+
+#: Absolute slack of :func:`_supremum`'s stopping test: a quantity that is zero (a deviation
+#: with no parameter declared, noise only) is bounded by its rounding, ~1e-14, at once. A
+#: relative test alone never met it: each such search spent its whole budget, 16 cells ×
+#: 6 zero quantities at ~0.07 s, ~7 s of a noise-only build.
+ABS_TOL = 1e-12
 
 #: The width [rad] of a posture interval that counts as much as a parameter's whole range
 #: when the search picks which dimension of a box to bisect (:func:`_supremum`).

@@ -213,3 +213,33 @@ def test_the_tube_bounds_per_cell_of_joint_2_hold_against_dense_sampling(k):
             assert sampled["PMI" + j] <= got["FM"] * got["MI" + j], (c, j)
         below += got["R21"] < 0.5 * whole["R21"]
     assert below >= 1
+
+
+def test_a_deviation_that_is_zero_is_bounded_at_once(monkeypatch):
+    # Noise declared, no parameter box: every deviation is zero and its bound is rounding.
+    # The relative stopping test alone never met it, and each search spent its whole budget.
+    evaluated = []
+    real = E._evaluate_all
+
+    def counting(boxes, C, k, hi, lo):
+        evaluated.append(len(boxes))
+        return real(boxes, C, k, hi, lo)
+
+    monkeypatch.setattr(E, "_evaluate_all", counting)
+    qmin, qmax = PAPER_HIGH.q_min, PAPER_HIGH.q_max
+    got = E.deviation_bounds(PAPER_ARM, PAPER_ARM, PAPER_ARM, qmin, qmax, tol=0.02, budget=10_000)
+    for name in ("R11", "R12", "R21", "R22", "C1", "C2"):
+        assert 0.0 <= got[name] <= E.ABS_TOL
+    quick = sum(evaluated)
+    evaluated.clear()
+    monkeypatch.setattr(E, "ABS_TOL", 0.0)
+    E.deviation_bounds(PAPER_ARM, PAPER_ARM, PAPER_ARM, qmin, qmax, tol=0.02, budget=10_000)
+    assert sum(evaluated) > 10 * quick    # each zero quantity spent the budget
+    monkeypatch.undo()
+    # and with a box the bounds are those of the relative test: the slack is far below them
+    box = param_box(PAPER_ARM, GuardParams(param_uncertainty=0.1))
+    with_slack = E.deviation_bounds(PAPER_ARM, *box, qmin, qmax, tol=0.02, budget=10_000)
+    monkeypatch.setattr(E, "ABS_TOL", 0.0)
+    monkeypatch.setattr(E, "_evaluate_all", real)
+    without = E.deviation_bounds(PAPER_ARM, *box, qmin, qmax, tol=0.02, budget=10_000)
+    assert all(abs(with_slack[k] - without[k]) <= 1e-9 * max(1.0, without[k]) for k in without)
