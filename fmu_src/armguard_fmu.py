@@ -8,7 +8,7 @@ from fmu_common import ArmguardSlave, arm_and_limits, declare_arm, guard_params,
 
 numba_cache_dir()
 
-from guard.guard import CERTIFICATES, UNPROVEN  # noqa: E402
+from guard.guard import CERTIFICATES  # noqa: E402
 
 #: Communication steps [s] the guard is also built for at initialization (the ones the
 #: benchmarks and most hosts use).
@@ -86,7 +86,7 @@ class ArmGuard(ArmguardSlave):
                         pass
             self.certificate = CERTIFICATES.index(self._guard.certificate)
             if self._guard.certificate == "worst-case rollout":
-                self.warn(UNPROVEN)
+                self.warn(self._guard.unproven_message())
         except Exception as e:  # noqa: BLE001
             self._guard = None
             self.error(f"ArmGuard: bad parameters: {e}")
@@ -116,7 +116,7 @@ class ArmGuard(ArmguardSlave):
                      "build it at initialization)")
         g.restore(mem)
         if g.certificate == "worst-case rollout" and self._guard.certificate != g.certificate:
-            self.warn(UNPROVEN)
+            self.warn(g.unproven_message())
         self._guard = g
         self.certificate = CERTIFICATES.index(g.certificate)
 

@@ -15,6 +15,7 @@ from .dynamics import coarse_error, forward, posture_grid, zoh_step
 from .params import ArmParams, GuardParams, Limits
 from .backup import backup_torque, recovered, recovery_torque
 from .robust import fill_robust, model_deviation
+from .tube import no_tube_reason
 from .search import (MODE_FALLBACK, checked_step, computed_torque, fill_ref, guard_step,
                      inputs_ok, recovery_step)
 
@@ -314,10 +315,18 @@ class IntervalGuard:
         self.params = params = params or GuardParams()
         self.P = P = param_vector(arm, limits, self.dt, params)
         if self.certificate == "worst-case rollout":
-            warnings.warn(UNPROVEN, stacklevel=2)
+            warnings.warn(self.unproven_message(), stacklevel=2)
         self.margin = float(P[L.P_MHARD])
         self.stop_margin = float(P[L.P_MSTOP])
         self.reset()
+
+    def unproven_message(self) -> str:
+        """:data:`UNPROVEN` with the reason the build found no tube
+        (:func:`guard.tube.no_tube_reason`); '' when the certificate is proven."""
+        if self.certificate != "worst-case rollout":
+            return ""
+        why = no_tube_reason(self.P, self.params.delay_steps)
+        return f"{UNPROVEN} (why: {why})" if why else UNPROVEN
 
     @property
     def certificate(self) -> str:

@@ -44,13 +44,13 @@ from .enclosure import deviation_bounds
 from .interval import icos, isin
 from .layout import (CELL_FIELDS, FUNNEL_RUNGS, P_FM, P_NFUN, P_TQ, TUBE_CELLS, P_A, P_B, P_BUF, P_D, P_TLUP, P_TCB, P_DT, P_G1, P_G2, P_HSTEPS, P_KBUF, P_MGRID, P_NDQ,
                      P_NQ, P_NSUB, P_QMAX, P_QMAX1, P_QMAX2, P_QMIN, P_QMIN1, P_QMIN2, P_TACC, P_TACC1, P_TACC2, P_TC1, P_TC2,
-                     P_TFM, P_TG1, P_TG2, P_TMI11, P_TMI12,
+                     P_TFM, P_TG1, P_TG2, P_TMI11, P_TMI12, P_ROBUST,
                      P_TMI22, P_TMQ, P_TMV, P_TOK, P_TR11, P_TR12, P_TR21, P_TR22, P_TS,
                      P_TSL, P_TMAX1, P_TMAX2, P_VMAX, P_VMAX1, P_VMAX2)
 
 __all__ = ["depth", "braking_scale", "tube_accel", "tube_torque", "tube_map", "map_inputs", "plan_step",
            "tube_plan",
-           "enclose_step", "tube_accept", "fill_tube", "KAPPAS"]
+           "enclose_step", "tube_accept", "fill_tube", "no_tube_reason", "KAPPAS"]
 
 #: Candidate values of the buffer's position feedback κ δt, strongest first; the build takes
 #: the one with the shallowest buffers whose terminal sets verify (:func:`fill_tube`).
@@ -873,6 +873,38 @@ def _write_cells(P, rows) -> None:
     for c, row in enumerate(rows):
         for j, v in enumerate(row):
             P[P_TQ[c, j]] = v
+
+
+def no_tube_reason(P: np.ndarray, delay_steps: int = -1) -> str:
+    """Why :func:`fill_tube` found no tube for ``P``, in words, from the fields its build
+    wrote ('' when it found one, or nothing is declared). The two causes measured on
+    randomized arms (docs/design.md §11, *Where no tube verifies*) are named with their
+    numbers: the per-entry shares of the plant's deviation, under which a per-joint brake
+    cannot be shown to contract, and the bound on the plant's gravity error."""
+    if P[P_TOK] != 0.0 or P[P_ROBUST] == 0.0:
+        return ""
+    if delay_steps > 0:
+        return "a declared delay (delay_steps >= 1) has no tube: set delay_steps to -1 or 0"
+    if P[P_TACC1] == 0.0 or P[P_TACC2] == 0.0:
+        return ("the torque limits do not exceed the model's gravity torque at every posture "
+                "within the limits, so no braking box is realizable everywhere")
+    r11, r12, r21, r22 = P[P_TR11], P[P_TR12], P[P_TR21], P[P_TR22]
+    margin = (1.0 - r11) * (1.0 - r22) - r12 * r21
+    why = []
+    if r11 >= 1.0 or r22 >= 1.0 or margin <= 0.0:
+        why.append(f"a plant of the box can take back more than a per-joint brake commands "
+                   f"(the deviation's shares R11 {r11:.2f}, R12 {r12:.2f}, R21 {r21:.2f}, "
+                   f"R22 {r22:.2f}: (1 - R11)(1 - R22) - R12 R21 = {margin:+.2f} <= 0)")
+    shares = (P[P_TG1] / P[P_TACC1], P[P_TG2] / P[P_TACC2])
+    if max(shares) > 0.0:
+        i = int(shares[1] > shares[0])
+        why.append(f"the plant's gravity error may push joint {i + 1} at up to "
+                   f"{shares[i]:.2f} of its braking box ({P[(P_TG1, P_TG2)[i]]:.3g} rad/s^2)")
+    if not why:
+        noise = " with the declared noise" if P[P_NQ] > 0.0 or P[P_NDQ] > 0.0 else ""
+        why.append(f"no braking cap, buffer feedback or depth gives terminal sets that map "
+                   f"into themselves at dt = {P[P_DT]:g} s{noise}")
+    return "; ".join(why)
 
 
 def fill_tube(P: np.ndarray, arm, lo, hi, delay_steps: int = -1, cells: bool = True) -> None:

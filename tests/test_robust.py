@@ -308,3 +308,30 @@ def test_the_tube_closes_the_noise_violation():
     assert g.certificate == "tube"
     m = run(sc, "interval").metrics
     assert m.max_violation_rad == 0.0
+
+
+@pytest.mark.parametrize("arm, lim, dt, declared, says", [
+    # a declared delay is not enclosed by the tube
+    (PAPER_ARM, PAPER_HIGH, 1e-3, dict(param_uncertainty=0.1, delay_steps=1), "delay"),
+    # the paper arm cannot hold itself up against gravity with its own torque limits
+    (replace(PAPER_ARM, g=9.81), PAPER_HIGH, 1e-3, dict(param_uncertainty=0.1), "gravity torque"),
+    # a wide box: the plant takes back more than a per-joint brake commands
+    (PAPER_ARM, PAPER_HIGH, 1e-3, dict(param_uncertainty=0.3), "(1 - R11)(1 - R22) - R12 R21 = -"),
+    # strong enough to hold itself, but the plant's gravity error is a large push
+    (replace(PAPER_ARM, g=9.81), replace(PAPER_HIGH, tau_max=(40.0, 10.0)), 1e-3,
+     dict(param_uncertainty=0.1), "gravity error may push joint 2"),
+    # the paper arm at 5 ms with the box and noise: none of the above
+    (PAPER_ARM, PAPER_HIGH, 5e-3, dict(param_uncertainty=0.1, noise_q=1e-4, noise_dq=1e-3),
+     "at dt = 0.005 s with the declared noise"),
+])
+def test_the_build_says_why_it_found_no_tube(arm, lim, dt, declared, says):
+    with pytest.warns(UserWarning) as got:
+        g = IntervalGuard(arm, lim, dt, GuardParams(**declared))
+    assert g.certificate == "worst-case rollout"
+    text = " ".join(str(w.message) for w in got)
+    assert "worst-case rollout" in text and says in text, text
+
+
+def test_a_tube_needs_no_reason():
+    g = IntervalGuard(PAPER_ARM, PAPER_HIGH, 1e-3, GuardParams(noise_q=1e-4, noise_dq=1e-3))
+    assert g.certificate == "tube" and g.unproven_message() == ""
