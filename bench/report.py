@@ -559,6 +559,26 @@ def _section_robust(page: _Page, robust: dict | None, safety: list = ()) -> None
                 for r in rows if not (r["dt"] == 0.001 and r["master"] == "gauss-seidel")])
 
 
+def _section_tube_coverage(page: _Page, cov: dict | None) -> None:
+    """``tube_coverage.json`` (``benchmarks/tube_coverage.py``): on how many randomized arms
+    the declared box admits a tube, and why the others do not (docs/design.md §11)."""
+    if not cov:
+        return
+    s = cov["summary"]
+    page.heading(3, f"Where the tube exists (randomized arms, ±{cov['uncertainty']:g})")
+    page.para(
+        f"Written by `benchmarks/tube_coverage.py` at commit {cov['commit']} (sweep seed "
+        f"{cov['seed']}, its first {s['arms']} arms): a tube on {s['tube']}. Without one: "
+        f"{s['no_tube_shares']} whose bounds on the plant's deviation fail the per-joint "
+        "contraction condition (1 − R11)(1 − R22) > R12 R21 (no arm with a tube fails it, "
+        f"{s['tube_despite_shares']} here), {s['no_tube_vertical']} vertical arms whose gravity "
+        f"error the decoupled brake cannot be shown to hold, {s['no_tube_other']} others. The "
+        f"eigenvalues of M_p⁻¹ M stay within [{s['eig_min']:.2f}, {s['eig_max']:.2f}] over the "
+        "box's corners on every arm: a certificate in the inertia's norm would contract where "
+        "the per-entry one cannot (not built). Those arms run on the worst-case rollout, "
+        "which is not proven.")
+
+
 def build_report(out: Path = Path("reports"), valid_zone: bool = True) -> list[Path]:
     """Write ``index.html`` and ``README.md`` (and the figures) into ``out``."""
     out = Path(out)
@@ -580,6 +600,7 @@ def build_report(out: Path = Path("reports"), valid_zone: bool = True) -> list[P
                   "not a number to report: the guard is meant to have none.")
         page.bullets([_safety_line(e) for e in safety])
     _section_robust(page, _read_json(out / "robust.json", None), safety)
+    _section_tube_coverage(page, _read_json(out / "tube_coverage.json", None))
     _section_tables(page, recs)
     if vz_counts:
         page.heading(2, "Valid zone: certificate vs sampling")

@@ -356,3 +356,20 @@ def test_a_start_no_guard_can_save_is_never_drawn():
     lim = Limits(**{k: tuple(v) for k, v in e["limits"].items()})
     lags = (1,) if e["master"] == "jacobi" else (0,)
     assert stoppable(arm, lim, e["dt"], e["q0"], e["dq0"], lags=lags)
+
+
+def test_the_tube_coverage_renders_in_the_report(small_results, tmp_path):
+    # the committed record of benchmarks/tube_coverage.py, beside a copy of a small results
+    # file (the fixture's folder is shared with other tests)
+    d, _, _ = small_results
+    out = tmp_path / "out"
+    shutil.copytree(d / "out", out)
+    src = Path(__file__).resolve().parent.parent / "reports" / "tube_coverage.json"
+    cov = json.loads(src.read_text())
+    (out / "tube_coverage.json").write_text(json.dumps(cov))
+    build_report(out, valid_zone=False)
+    md = (out / "README.md").read_text()
+    s = cov["summary"]
+    assert "Where the tube exists" in md
+    assert f"a tube on {s['tube']}" in md and f"{s['no_tube_vertical']} vertical arms" in md
+    assert s["tube"] + s["no_tube_shares"] + s["no_tube_vertical"] + s["no_tube_other"] == s["arms"]
