@@ -565,7 +565,7 @@ def _section_tube_coverage(page: _Page, cov: dict | None) -> None:
     if not cov:
         return
     s = cov["summary"]
-    page.heading(3, f"Where the tube exists (randomized arms, ±{cov['uncertainty']:g})")
+    page.heading(3, f"Where the tube exists (randomized arms, ±{cov['uncertainty'] * 100:g} %)")
     page.para(
         f"Written by `benchmarks/tube_coverage.py` at commit {cov['commit']} (sweep seed "
         f"{cov['seed']}, its first {s['arms']} arms): a tube on {s['tube']}. Without one: "
