@@ -62,6 +62,7 @@ def one(name: str, e: dict) -> dict:
     from guard.guard import param_vector
     from guard.params import ArmParams, GuardParams, Limits
     from guard.robust import param_box
+    from guard.tube import contraction_margin, gravity_shares
     arm = ArmParams(**e["arm"])
     lim = Limits(**{k: tuple(v) for k, v in e["limits"].items()})
     gp = GuardParams(**e["guard"])
@@ -69,12 +70,11 @@ def one(name: str, e: dict) -> dict:
     R = [float(P[f]) for f in (L.P_TR11, L.P_TR12, L.P_TR21, L.P_TR22)]
     lo, hi = param_box(arm, gp)
     least, largest = eigen_range(arm, lo, hi, np.linspace(lim.q_min[1], lim.q_max[1], 61))
+    margin, contracts = contraction_margin(P)
     return {"name": name, "dt": e["dt"], "master": e["master"], "g": arm.g,
-            "tube": bool(P[L.P_TOK]), "R": R,
-            "contraction_margin": (1 - R[0]) * (1 - R[3]) - R[1] * R[2],
-            "eig_min": least, "eig_max": largest,
-            "gravity_share": [float(P[L.P_TG1] / P[L.P_TACC1]) if P[L.P_TACC1] else None,
-                              float(P[L.P_TG2] / P[L.P_TACC2]) if P[L.P_TACC2] else None]}
+            "tube": bool(P[L.P_TOK]), "R": R, "contraction_margin": margin,
+            "contracts": contracts, "eig_min": least, "eig_max": largest,
+            "gravity_share": list(gravity_shares(P))}
 
 
 def main() -> int:
@@ -95,12 +95,12 @@ def main() -> int:
                              masters=("gauss-seidel", "jacobi"))
     rows = [one(n, e) for n, e in tqdm(entries.items(), desc="arms")]
     no = [r for r in rows if not r["tube"]]
-    shares = [r for r in no if r["contraction_margin"] <= 0]
-    vertical = [r for r in no if r["contraction_margin"] > 0 and r["g"] > 0]
+    shares = [r for r in no if not r["contracts"]]
+    vertical = [r for r in no if r["contracts"] and r["g"] > 0]
     summary = {"arms": len(rows), "tube": len(rows) - len(no),
                "no_tube_shares": len(shares), "no_tube_vertical": len(vertical),
                "no_tube_other": len(no) - len(shares) - len(vertical),
-               "tube_despite_shares": sum(r["tube"] and r["contraction_margin"] <= 0 for r in rows),
+               "tube_despite_shares": sum(r["tube"] and not r["contracts"] for r in rows),
                "eig_min": min(r["eig_min"] for r in rows),
                "eig_max": max(r["eig_max"] for r in rows)}
     out = {"commit": _commit(), "seed": args.seed, "uncertainty": args.uncertainty,

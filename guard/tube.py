@@ -50,7 +50,8 @@ from .layout import (CELL_FIELDS, FUNNEL_RUNGS, P_FM, P_NFUN, P_TQ, TUBE_CELLS, 
 
 __all__ = ["depth", "braking_scale", "tube_accel", "tube_torque", "tube_map", "map_inputs", "plan_step",
            "tube_plan",
-           "enclose_step", "tube_accept", "fill_tube", "no_tube_reason", "KAPPAS"]
+           "enclose_step", "tube_accept", "fill_tube", "no_tube_reason",
+           "contraction_margin", "gravity_shares", "KAPPAS"]
 
 #: Candidate values of the buffer's position feedback κ δt, strongest first; the build takes
 #: the one with the shallowest buffers whose terminal sets verify (:func:`fill_tube`).
@@ -875,6 +876,23 @@ def _write_cells(P, rows) -> None:
             P[P_TQ[c, j]] = v
 
 
+def contraction_margin(P: np.ndarray) -> tuple[float, bool]:
+    """``((1 − R11)(1 − R22) − R12 R21, holds)`` of the tube's per-entry shares in ``P``:
+    whether a per-joint proportional brake can be shown to contract at all under them (a
+    nonnegative 2 × 2 matrix's spectral radius below 1: both own shares below 1 and the
+    margin positive), whatever its gains or cap."""
+    r11, r12, r21, r22 = P[P_TR11], P[P_TR12], P[P_TR21], P[P_TR22]
+    margin = float((1.0 - r11) * (1.0 - r22) - r12 * r21)
+    return margin, bool(r11 < 1.0 and r22 < 1.0 and margin > 0.0)
+
+
+def gravity_shares(P: np.ndarray) -> tuple:
+    """Per joint, the bound on the plant's gravity error over the braking box's shape
+    (``P_TG_i / P_TACC_i``); None for a joint with no braking box."""
+    return tuple(float(P[g] / P[a]) if P[a] else None
+                 for g, a in ((P_TG1, P_TACC1), (P_TG2, P_TACC2)))
+
+
 def no_tube_reason(P: np.ndarray, delay_steps: int = -1) -> str:
     """Why :func:`fill_tube` found no tube for ``P``, in words, from the fields its build
     wrote ('' when it found one, or nothing is declared). The two causes measured on
@@ -888,14 +906,14 @@ def no_tube_reason(P: np.ndarray, delay_steps: int = -1) -> str:
     if P[P_TACC1] == 0.0 or P[P_TACC2] == 0.0:
         return ("the torque limits do not exceed the model's gravity torque at every posture "
                 "within the limits, so no braking box is realizable everywhere")
-    r11, r12, r21, r22 = P[P_TR11], P[P_TR12], P[P_TR21], P[P_TR22]
-    margin = (1.0 - r11) * (1.0 - r22) - r12 * r21
+    margin, contracts = contraction_margin(P)
     why = []
-    if r11 >= 1.0 or r22 >= 1.0 or margin <= 0.0:
+    if not contracts:
         why.append(f"a plant of the box can take back more than a per-joint brake commands "
-                   f"(the deviation's shares R11 {r11:.2f}, R12 {r12:.2f}, R21 {r21:.2f}, "
-                   f"R22 {r22:.2f}: (1 - R11)(1 - R22) - R12 R21 = {margin:+.2f} <= 0)")
-    shares = (P[P_TG1] / P[P_TACC1], P[P_TG2] / P[P_TACC2])
+                   f"(the deviation's shares R11 {P[P_TR11]:.2f}, R12 {P[P_TR12]:.2f}, "
+                   f"R21 {P[P_TR21]:.2f}, R22 {P[P_TR22]:.2f}: "
+                   f"(1 - R11)(1 - R22) - R12 R21 = {margin:+.2f} <= 0)")
+    shares = gravity_shares(P)
     if max(shares) > 0.0:
         i = int(shares[1] > shares[0])
         why.append(f"the plant's gravity error may push joint {i + 1} at up to "
