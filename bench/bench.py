@@ -5,6 +5,9 @@ Tasks are plain, picklable tuples, so the same code runs in local worker process
 ADDRESS``; Dask is imported only then). Results: ``results.json`` (a list of records with
 the metric names of docs/design.md §8 plus ``scenario``, ``guard``, ``dt``, ``variant``) and
 ``results.csv``; the traces of the 1 ms runs go to ``traces/`` for the report's figures.
+With a ``checkpoint`` file (the sweeps of ``benchmarks/safety.py``) every finished run is
+appended to it at once, and the runs it already holds are not run again: a sweep of an hour
+that is stopped loses only the runs in flight.
 """
 from __future__ import annotations
 
@@ -125,35 +128,58 @@ def _progress(total):
         return None
 
 
-def _execute_local(tasks, jobs):
+def _execute_local(tasks, jobs, done=lambda t, r: None):
     bar = _progress(len(tasks))
     results = []
     if jobs == 1:
         for t in tasks:
             results.append(run_task(t))
+            done(t, results[-1])
             bar and bar.update()
     else:
         with ProcessPoolExecutor(max_workers=jobs) as ex:
-            futs = [ex.submit(run_task, t) for t in tasks]
+            futs = {ex.submit(run_task, t): t for t in tasks}
             for f in as_completed(futs):
                 results.append(f.result())
+                done(futs[f], results[-1])
                 bar and bar.update()
     bar and bar.close()
     return results
 
 
-def _execute_dask(tasks, scheduler):
+def _execute_dask(tasks, scheduler, done=lambda t, r: None):
     from dask.distributed import Client, as_completed as dask_completed
 
     bar = _progress(len(tasks))
     results = []
     with Client(scheduler) as client:
         futs = client.map(run_task, tasks, pure=False)
+        task_of = {f.key: t for f, t in zip(futs, tasks)}
         for f in dask_completed(futs):
             results.append(f.result())
+            done(task_of[f.key], results[-1])
             bar and bar.update()
     bar and bar.close()
     return results
+
+
+def _task_key(t: Task) -> list:
+    return [t.scenario, t.dt, t.guard, t.variant, t.scenarios_file or ""]
+
+
+def _read_checkpoint(path: Path) -> dict:
+    """The records a checkpoint file holds, by task key. A last line cut short by a stop in
+    mid-write is ignored (that run is done again)."""
+    done = {}
+    if not path.exists():
+        return done
+    for line in path.read_text().splitlines():
+        try:
+            row = json.loads(line)
+        except json.JSONDecodeError:
+            continue
+        done[json.dumps(row["key"])] = row["record"]
+    return done
 
 
 def write_results(records: list[dict], out: Path) -> None:
@@ -168,22 +194,43 @@ def write_results(records: list[dict], out: Path) -> None:
 
 
 def run_bench(scenarios=None, guards=None, jobs=None, out=Path("reports"), executor="local",
-              scheduler=None, scenarios_file=None, quick=False) -> list[dict]:
+              scheduler=None, scenarios_file=None, quick=False,
+              checkpoint: Path | None = None) -> list[dict]:
+    """Run every task and write ``results.json``, ``results.csv`` and ``traces/`` into ``out``;
+    returns the records. ``checkpoint``: a JSON-lines file each finished run is appended to;
+    the runs it already holds (the same scenario, period, guard, variant and scenario file)
+    are taken from it instead of being run (their traces, if any, are already in ``out``)."""
     tasks = make_tasks(scenarios, guards, scenarios_file, quick)
     jobs = jobs or os.cpu_count() or 1
-    if executor == "dask":
-        if not scheduler:
-            raise ValueError("--scheduler: a Dask scheduler address is required with --executor dask")
-        results = _execute_dask(tasks, scheduler)
-    else:
-        results = _execute_local(tasks, jobs)
     out = Path(out)
-    records = [r["record"] for r in results]
-    write_results(records, out)
     tdir = out / "traces"
     tdir.mkdir(parents=True, exist_ok=True)
-    for r in results:
+    kept = _read_checkpoint(Path(checkpoint)) if checkpoint else {}
+    records = [kept[json.dumps(_task_key(t))] for t in tasks if json.dumps(_task_key(t)) in kept]
+    todo = [t for t in tasks if json.dumps(_task_key(t)) not in kept]
+    log = open(checkpoint, "a") if checkpoint else None
+    if log and log.tell() and not Path(checkpoint).read_text().endswith("\n"):
+        log.write("\n")     # after a line cut short: the next record starts a line of its own
+
+    def done(task, r):
+        # the trace first: a record in the checkpoint means its run is complete
         if "trace" in r:
             rec = r["record"]
             np.savez_compressed(tdir / f"{rec['scenario']}__{rec['guard']}.npz", **r["trace"])
+        if log:
+            log.write(json.dumps({"key": _task_key(task), "record": r["record"]}) + "\n")
+            log.flush()
+
+    try:
+        if executor == "dask":
+            if not scheduler:
+                raise ValueError("--scheduler: a Dask scheduler address is required with --executor dask")
+            results = _execute_dask(todo, scheduler, done)
+        else:
+            results = _execute_local(todo, jobs, done)
+    finally:
+        if log:
+            log.close()
+    records += [r["record"] for r in results]
+    write_results(records, out)
     return records

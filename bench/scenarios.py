@@ -263,6 +263,14 @@ def get_scenario(name: str, dt: float | None = None, path=None) -> Scenario:
     return sc if dt is None else sc.at(dt)
 
 
+def random_scenarios_header(n: int, seed: int, masters, uncertainty: float,
+                            noise: dict | None) -> str:
+    """The first line of :func:`write_random_scenarios`' file (without its ``# ``): what drew
+    it, so that a resumed sweep can tell the file is the one its arguments would draw."""
+    return (f"randomized scenarios written by armguard (bench --random {n} --seed {seed}, "
+            f"masters {', '.join(masters)}, uncertainty {uncertainty:g}, noise {noise})")
+
+
 def write_random_scenarios(path, n: int, seed: int = 0, masters=("gauss-seidel",),
                            uncertainty: float = 0.0, noise: dict | None = None,
                            jobs: int | None = 1, progress: bool = False) -> Path:
@@ -275,8 +283,7 @@ def write_random_scenarios(path, n: int, seed: int = 0, masters=("gauss-seidel",
     from .randomized import random_entries, write_entries
     if not isinstance(n, int) or isinstance(n, bool) or n < 1:
         raise ScenarioError(f"--random: the number of scenarios must be an integer >= 1, got {n!r}")
-    header = (f"randomized scenarios written by armguard (bench --random {n} --seed {seed}, "
-              f"masters {', '.join(masters)}, uncertainty {uncertainty:g}, noise {noise})")
+    header = random_scenarios_header(n, seed, masters, uncertainty, noise)
     return write_entries(path, random_entries(n, seed, masters=tuple(masters),
                                               uncertainty=uncertainty, noise=noise, jobs=jobs,
                                               progress=progress), header)

@@ -5,7 +5,8 @@
     python benchmarks/safety.py attack --random 96 --rounds 6 --population 32 --seed 1
     python benchmarks/safety.py summarize DIR --label "..."   (an existing bench --random run)
 
-Each command adds an entry to ``reports/safety.json`` (``--out``), which ``armguard report``
+A sweep appends every finished run to ``DIR/runs.jsonl``; ``sweep ... --resume`` with the
+same arguments continues a stopped one from there. Each command adds an entry to ``reports/safety.json`` (``--out``), which ``armguard report``
 shows in its "Safety sweeps and attack" section. Sweeps run the interval guard with its
 default parameters (unknown master ordering) through ``armguard bench --random``.
 """
@@ -96,6 +97,9 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--master", choices=["gauss-seidel", "jacobi", "both"], default="gauss-seidel")
     s.add_argument("--jobs", type=int, default=None, help="worker processes")
     s.add_argument("--dir", default=None, help="bench output folder (default /tmp/armguard_sweep_<seed>)")
+    s.add_argument("--resume", action="store_true",
+                   help="continue a stopped sweep in --dir: keep its scenarios and the runs its "
+                        "runs.jsonl holds (the arguments must be those it was started with)")
     a = sub.add_parser("attack", help="run the long attack and summarize it")
     a.add_argument("--random", type=int, default=96)
     a.add_argument("--rounds", type=int, default=6)
@@ -133,16 +137,27 @@ def main() -> int:
         _store(out, summarize(Path(args.dir), args.label))
     elif args.cmd == "sweep":
         from bench.bench import run_bench
-        from bench.scenarios import write_random_scenarios
+        from bench.scenarios import random_scenarios_header, write_random_scenarios
         d = Path(args.dir or f"/tmp/armguard_sweep_{args.seed}")
         masters = ("gauss-seidel", "jacobi") if args.master == "both" else (args.master,)
         noise, suffix = _declared(args)
-        f = write_random_scenarios(d / "random_scenarios.toml", args.n, args.seed, masters,
-                                   args.uncertainty, noise, jobs=args.jobs, progress=True)
+        f = d / "random_scenarios.toml"
+        runs = d / "runs.jsonl"
+        if args.resume:
+            header = "# " + random_scenarios_header(args.n, args.seed, masters, args.uncertainty, noise)
+            first = f.read_text().split("\n", 1)[0] if f.exists() else ""
+            if first != header:
+                raise SystemExit(f"--resume: {f} was not drawn by these arguments "
+                                 f"(its first line: {first!r}); run without --resume")
+        else:
+            runs.unlink(missing_ok=True)
+            write_random_scenarios(f, args.n, args.seed, masters, args.uncertainty, noise,
+                                   jobs=args.jobs, progress=True)
         t0 = time.perf_counter()
-        run_bench(guards=["interval"], jobs=args.jobs, out=d, scenarios_file=str(f))
+        run_bench(guards=["interval"], jobs=args.jobs, out=d, scenarios_file=str(f), checkpoint=runs)
         label = f"bench --random {args.n} --seed {args.seed} --master {args.master}" + suffix
-        _store(out, summarize(d, label, time.perf_counter() - t0))
+        # a resumed sweep's wall time counts only its last part
+        _store(out, summarize(d, label, None if args.resume else time.perf_counter() - t0))
     else:
         import os
 

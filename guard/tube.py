@@ -66,6 +66,12 @@ TUBE_CAPS = (0.25, 0.15, 0.1, 0.06, 0.04, 0.025)
 SHALLOW = 0.02
 
 
+#: ``P_TQ`` is laid out cell by cell, its fields in the order of :data:`CELL_FIELDS`.
+_TQ0 = int(P_TQ[0, 0])
+_NCF = len(CELL_FIELDS)
+assert _NCF == 12 and (P_TQ == _TQ0 + np.arange(P_TQ.size).reshape(P_TQ.shape)).all()
+
+
 @njit(cache=True, inline="always")
 def _sat(x, a):
     return min(max(x, -a), a)
@@ -190,12 +196,24 @@ def postures(P, q2l, q2h):
     if not (f0 == f0 and f1 == f1):
         i0 = 0
         i1 = K - 1
-    acc = np.zeros(len(CELL_FIELDS))
+    # twelve scalars, not an array: this runs at every plan step, and numba allocated the
+    # array on the heap each time
+    r11 = r12 = r21 = r22 = c1 = c2 = g1 = g2 = n11 = n12 = n22 = fm = 0.0
     for c in range(i0, i1 + 1):
-        for j in range(len(CELL_FIELDS)):
-            acc[j] = max(acc[j], P[P_TQ[c, j]])
-    return (acc[0], acc[1], acc[2], acc[3], acc[4], acc[5], acc[6], acc[7], acc[8], acc[9],
-            acc[10], acc[11])
+        k = _TQ0 + c * _NCF
+        r11 = max(r11, P[k])
+        r12 = max(r12, P[k + 1])
+        r21 = max(r21, P[k + 2])
+        r22 = max(r22, P[k + 3])
+        c1 = max(c1, P[k + 4])
+        c2 = max(c2, P[k + 5])
+        g1 = max(g1, P[k + 6])
+        g2 = max(g2, P[k + 7])
+        n11 = max(n11, P[k + 8])
+        n12 = max(n12, P[k + 9])
+        n22 = max(n22, P[k + 10])
+        fm = max(fm, P[k + 11])
+    return r11, r12, r21, r22, c1, c2, g1, g2, n11, n12, n22, fm
 
 
 @njit(cache=True, inline="always")

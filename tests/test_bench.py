@@ -213,6 +213,52 @@ def test_dask_executor_on_a_local_cluster(tmp_path):
         assert a["max_violation_rad"] == b["max_violation_rad"] and a["rms_error_rad"] == b["rms_error_rad"]
 
 
+def test_a_checkpointed_bench_resumes_with_the_runs_it_holds(tmp_path, monkeypatch):
+    # a stopped sweep: its checkpoint holds some runs (the last line cut short in mid-write)
+    import bench.bench as bb
+    f = tmp_path / "s.toml"
+    f.write_text(TINY)
+    kw = dict(scenarios=["lower", "paper-high"], guards=["none", "braking"], jobs=1,
+              scenarios_file=str(f), quick=True)
+    ck = tmp_path / "runs.jsonl"
+    full = run_bench(out=tmp_path / "a", checkpoint=ck, **kw)
+    lines = ck.read_text().splitlines()
+    assert len(lines) == len(full) == 4
+    ck.write_text("\n".join(lines[:2]) + "\n" + lines[2][:40])
+    ran = []
+    real = bb.run_task
+    monkeypatch.setattr(bb, "run_task", lambda t: ran.append(t) or real(t))
+    again = run_bench(out=tmp_path / "b", checkpoint=ck, **kw)
+    assert len(ran) == 2
+    kept = {json.dumps(json.loads(x)["key"]) for x in lines[:2]}
+    assert all(json.dumps(bb._task_key(t)) not in kept for t in ran)
+    key = lambda r: (r["scenario"], r["guard"])  # noqa: E731
+    drop = ("wall_s", "step_us_p50", "step_us_p99", "step_us_max", "decide_us_p50",
+            "decide_us_p99", "decide_us_max")
+    strip = lambda r: {k: v for k, v in r.items() if k not in drop and "_us" not in k}  # noqa: E731
+    assert [strip(r) for r in sorted(again, key=key)] == [strip(r) for r in sorted(full, key=key)]
+    assert len(ck.read_text().splitlines()) == 5     # two kept, the cut line, two new
+    assert len(json.loads((tmp_path / "b" / "results.json").read_text())) == 4
+
+
+def test_a_sweep_resumes_only_the_scenarios_its_arguments_draw(tmp_path, monkeypatch):
+    import sys
+
+    from bench.scenarios import random_scenarios_header
+    from benchmarks import safety
+    d = tmp_path / "sweep"
+    d.mkdir()
+    argv = ["safety.py", "--out", str(tmp_path / "s.json"), "sweep", "--n", "3", "--seed", "5",
+            "--dir", str(d), "--resume"]
+    monkeypatch.setattr(sys, "argv", argv)
+    with pytest.raises(SystemExit, match="--resume: .* not drawn by these arguments"):
+        safety.main()
+    (d / "random_scenarios.toml").write_text(
+        "# " + random_scenarios_header(3, 6, ("gauss-seidel",), 0.0, None) + "\n")
+    with pytest.raises(SystemExit, match="seed 6"):
+        safety.main()
+
+
 @pytest.mark.parametrize("argv,msg", [
     (["simulate", "--scenario", "paper-high", "--guard", "magic"], "--guard"),
     (["simulate", "--scenario", "nowhere"], "unknown scenario"),

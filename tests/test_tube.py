@@ -482,3 +482,25 @@ def test_a_build_without_the_cells_differs_only_in_the_tubes_fields():
             v = rng.uniform(-1, 1, 2) * np.array(lim.v_max) * 0.3
             for lag in (0, 1):
                 assert rollout(full, *q, *v, lag, 0.0, 0.0) == rollout(bare, *q, *v, lag, 0.0, 0.0)
+
+
+def test_the_bounds_over_an_interval_of_q2_are_the_largest_of_the_cells_it_meets():
+    # guard.tube.postures against the cells' table read directly (its kernel keeps twelve
+    # scalars, laid out by the index arithmetic of P_TQ)
+    rng = np.random.default_rng(7)
+    P = param_vector(PAPER_ARM, PAPER_HIGH, 1e-3, GuardParams(param_uncertainty=0.1))
+    table = P[L.P_TQ]                                   # (cells, fields)
+    assert len(set(map(tuple, table))) > 1              # the cells differ
+    lo, hi = P[L.P_QMIN2], P[L.P_QMAX2]
+    edges = np.linspace(lo, hi, L.TUBE_CELLS + 1)
+    for _ in range(200):
+        a = rng.uniform(lo - 0.2, hi - 0.01)
+        b = rng.uniform(max(a, lo + 0.01), hi + 0.2)
+        got = np.array(T.postures(P, a, b))
+        # at least the largest over the cells the interval overlaps, at most the largest over
+        # those it comes within 1e-6 rad of (postures pads against the division's rounding)
+        overlaps = (edges[1:] > a) & (edges[:-1] < b)
+        near = (edges[1:] >= a - 1e-6) & (edges[:-1] <= b + 1e-6)
+        assert np.all(got >= table[overlaps].max(axis=0))
+        assert np.all(got <= table[near].max(axis=0))
+    assert np.array_equal(np.array(T.postures(P, np.nan, 0.0)), table.max(axis=0))
