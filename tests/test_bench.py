@@ -419,3 +419,30 @@ def test_the_tube_coverage_renders_in_the_report(small_results, tmp_path):
     assert "Where the tube exists" in md
     assert f"a tube on {s['tube']}" in md and f"{s['no_tube_vertical']} vertical arms" in md
     assert s["tube"] + s["no_tube_shares"] + s["no_tube_vertical"] + s["no_tube_other"] == s["arms"]
+
+
+def test_the_coverage_shares_in_symmetric_coordinates_are_those_of_the_square_root():
+    # benchmarks/tube_coverage.py's sampled Y = M^½ M_p⁻¹ M^½ against numpy's eigh-built root
+    from benchmarks.tube_coverage import _corners, _inertia, inertia_ratios, share_margin
+    from guard import PAPER_ARM, GuardParams
+    from guard.robust import param_box
+    lo, hi = param_box(PAPER_ARM, GuardParams(param_uncertainty=0.1))
+    q2 = np.linspace(-2.0, 2.0, 9)
+    got = inertia_ratios(PAPER_ARM, lo, hi, q2)
+    sym, eig = np.zeros(4), []
+    for p in _corners(PAPER_ARM, lo, hi):
+        for k, c in enumerate(q2):
+            m = np.array(_inertia(PAPER_ARM, np.array([c])))[:, 0]
+            mp = np.array(_inertia(p, np.array([c])))[:, 0]
+            M = np.array([[m[0], m[1]], [m[1], m[2]]])
+            Mp = np.array([[mp[0], mp[1]], [mp[1], mp[2]]])
+            w, V = np.linalg.eigh(M)
+            root = V @ np.diag(np.sqrt(w)) @ V.T
+            Y = root @ np.linalg.inv(Mp) @ root
+            sym = np.maximum(sym, np.abs(Y - np.eye(2)).ravel())
+            eig += list(np.linalg.eigvals(np.linalg.solve(Mp, M)).real)
+    assert np.allclose(got["sym_R"], sym, rtol=1e-9)
+    assert np.isclose(got["eig_min"], min(eig)) and np.isclose(got["eig_max"], max(eig))
+    # a symmetric matrix's diagonal lies within its eigenvalues' range
+    assert max(sym[0], sym[3]) <= max(1 - min(eig), max(eig) - 1) + 1e-12
+    assert share_margin(got["sym_R"])[1] and not share_margin([1.2, 0.0, 0.0, 0.1])[1]
