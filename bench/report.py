@@ -577,6 +577,14 @@ def _section_tube_coverage(page: _Page, cov: dict | None) -> None:
         "box's corners on every arm: a certificate in the inertia's norm would contract where "
         "the per-entry one cannot (not built). Those arms run on the worst-case rollout, "
         "which is not proven.")
+    if "sym_contracts" in s:
+        page.para(
+            "Sampled, the coordinates such a tube would be built in: in the speeds M^½ v the "
+            f"per-entry condition holds on {s['sym_contracts']} of {s['arms']} arms (least "
+            f"margin {s['sym_margin_min']:.2f}); the plant's gravity error is at most "
+            f"{s['torque_push_max']:.2f} of a joint's torque slack on the vertical arms, "
+            f"where, seen in accelerations against the braking box, it reaches "
+            f"{s['gravity_share_max']:.3g}.")
 
 
 def build_report(out: Path = Path("reports"), valid_zone: bool = True) -> list[Path]:

@@ -419,6 +419,7 @@ def test_the_tube_coverage_renders_in_the_report(small_results, tmp_path):
     assert "Where the tube exists" in md
     assert f"a tube on {s['tube']}" in md and f"{s['no_tube_vertical']} vertical arms" in md
     assert s["tube"] + s["no_tube_shares"] + s["no_tube_vertical"] + s["no_tube_other"] == s["arms"]
+    assert f"holds on {s['sym_contracts']} of {s['arms']} arms" in md
 
 
 def test_the_coverage_shares_in_symmetric_coordinates_are_those_of_the_square_root():
