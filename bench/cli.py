@@ -108,7 +108,7 @@ def cmd_bench(a) -> int:
         print(f"wrote {a.random} randomized scenarios to {sfile}")
     recs = run_bench(scenarios=a.scenarios, guards=a.guards, jobs=a.jobs, out=Path(a.out),
                      executor=a.executor, scheduler=a.scheduler, scenarios_file=sfile,
-                     quick=a.quick)
+                     quick=a.quick, checkpoint=Path(a.checkpoint) if a.checkpoint else None)
     print(f"wrote {len(recs)} records to {a.out}/results.json and results.csv")
     return 0
 
@@ -199,6 +199,9 @@ def _add_bench(sub) -> None:
     s.add_argument("--scenarios-file", default=None,
                    help="scenario file to read instead of the library")
     s.add_argument("--quick", action="store_true", help="1 ms runs only (skip δt sweeps)")
+    s.add_argument("--checkpoint", default=None, metavar="FILE",
+                   help="append every finished run to FILE (JSON lines) and skip the runs it "
+                        "already holds: a stopped bench continues where it was")
     s.add_argument("--random", type=_positive_int("--random"), default=None, metavar="N",
                    help="run N seeded randomized scenarios (written as data) instead of the library")
     s.add_argument("--seed", type=int, default=0, help="seed of --random")
