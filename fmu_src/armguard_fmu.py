@@ -131,7 +131,12 @@ class ArmGuard(ArmguardSlave):
                     self._set_safe(f"communication step {step_size!r}")
                     return True
                 if abs(step_size - self._guard.dt) > 1e-12 * max(1.0, step_size):
-                    self._rebuild(step_size)
+                    try:
+                        self._rebuild(step_size)
+                    except ValueError as e:
+                        # require_proof at a step with no tube, or a guard that does not build
+                        self._set_safe(f"communication step {step_size:g} s: {e}")
+                        return True
             tn = (self.tau1_nom, self.tau2_nom) if self.use_nominal_input else None
             # one compiled call for a step with nothing to classify (guard.step_inputs);
             # float(): an int here would be a numba signature of its own (a compile)

@@ -315,6 +315,8 @@ class IntervalGuard:
         self.params = params = params or GuardParams()
         self.P = P = param_vector(arm, limits, self.dt, params)
         if self.certificate == "worst-case rollout":
+            if params.require_proof:
+                raise ValueError(f"require_proof: {self.unproven_message()}")
             warnings.warn(self.unproven_message(), stacklevel=2)
         self.margin = float(P[L.P_MHARD])
         self.stop_margin = float(P[L.P_MSTOP])

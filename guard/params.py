@@ -163,6 +163,10 @@ class GuardParams:
         (docs/design.md §11).
     noise_q, noise_dq : float
         Bounds on the measurement error of positions [rad] and speeds [rad/s].
+    require_proof : bool
+        Refuse to build, with an error that gives the reason, when the declared uncertainty
+        admits no tube at this δt (the guard would otherwise run on the worst-case rollout,
+        which is not proven; docs/design.md §11).
     m1_min, m1_max, m2_min, m2_max, l1_min, l1_max, l2_min, l2_max, lc1_min, lc1_max, \
     lc2_min, lc2_max, I1_min, I1_max, I2_min, I2_max : float or None
         Absolute bounds on one parameter [kg, m, kg·m²], replacing the relative one at that
@@ -206,6 +210,10 @@ class GuardParams:
     I1_max: float | None = _f(None, "kg.m2", "upper bound on the true I1 (default: from param_uncertainty; l1, l2: exact)")
     I2_min: float | None = _f(None, "kg.m2", "lower bound on the true I2 (default: from param_uncertainty; l1, l2: exact)")
     I2_max: float | None = _f(None, "kg.m2", "upper bound on the true I2 (default: from param_uncertainty; l1, l2: exact)")
+    # last, so that the FMU's earlier value references stay where they were
+    require_proof: bool = _f(False, None, "1: refuse to build (an error naming the reason) "
+                             "when the declared uncertainty admits no tube at this dt, instead "
+                             "of running on the worst-case rollout, which is not proven")
 
     def __post_init__(self):
         _check_positive(self, ["kp", "eps"])
@@ -237,6 +245,8 @@ class GuardParams:
                     raise ValueError(f"GuardParams.{n}_{side} must be a finite number > 0 or None, got {v!r}")
             if lo is not None and hi is not None and lo > hi:
                 raise ValueError(f"GuardParams.{n}_min must be <= {n}_max, got {lo!r} > {hi!r}")
+        if not isinstance(self.require_proof, (bool, np.bool_)):
+            raise ValueError(f"GuardParams.require_proof must be True or False, got {self.require_proof!r}")
         if self.objective not in ("nominal", "paper"):
             raise ValueError(f"GuardParams.objective must be 'nominal' or 'paper', got {self.objective!r}")
 

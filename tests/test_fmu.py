@@ -259,7 +259,9 @@ def test_bad_inputs_log_a_warning_and_give_mode_3(fmu_dir, inputs, why, mode):
 
 
 @pytest.mark.parametrize("pars", [{"m1": -1.0}, {"l2": 0.0}, {"tau1_max": 0.0}, {"kp": -5.0},
-                                  {"eps": 0.0}, {"I1": math.nan}, {"q1_min": 3.0}])
+                                  {"eps": 0.0}, {"I1": math.nan}, {"q1_min": 3.0},
+                                  # a box with no tube, and a proof required
+                                  {"param_uncertainty": 0.3, "require_proof": True}])
 def test_bad_parameters_fail_initialization_with_an_error_status(fmu_dir, pars):
     from fmpy.fmi1 import FMICallException
     log = []

@@ -335,3 +335,16 @@ def test_the_build_says_why_it_found_no_tube(arm, lim, dt, declared, says):
 def test_a_tube_needs_no_reason():
     g = IntervalGuard(PAPER_ARM, PAPER_HIGH, 1e-3, GuardParams(noise_q=1e-4, noise_dq=1e-3))
     assert g.certificate == "tube" and g.unproven_message() == ""
+
+
+def test_require_proof_refuses_a_box_with_no_tube_and_names_why():
+    with pytest.raises(ValueError, match=r"require_proof: .*worst-case rollout.*R12 R21 = -"):
+        IntervalGuard(PAPER_ARM, PAPER_HIGH, 1e-3,
+                      GuardParams(param_uncertainty=0.3, require_proof=True))
+    g = IntervalGuard(PAPER_ARM, PAPER_HIGH, 1e-3,
+                      GuardParams(param_uncertainty=0.1, require_proof=True))
+    assert g.certificate == "tube"
+    assert IntervalGuard(PAPER_ARM, PAPER_HIGH, 1e-3,
+                         GuardParams(require_proof=True)).certificate == "exact"
+    with pytest.raises(ValueError, match="require_proof must be True or False"):
+        GuardParams(require_proof=1)
