@@ -24,8 +24,8 @@ import numpy as np
 from .methods import METHODS
 from .scenarios import load_scenarios
 
-__all__ = ["Task", "make_tasks", "run_task", "run_bench", "write_results", "DEFAULT_GUARDS",
-           "QP_WEIGHTS"]
+__all__ = ["Task", "make_tasks", "run_task", "run_bench", "write_results", "read_checkpoint",
+           "DEFAULT_GUARDS", "QP_WEIGHTS"]
 
 DEFAULT_GUARDS = ("interval", "none", "sampled", "qp", "qp-direct", "cbf", "braking", "viability")
 #: Penalty weights of the QP sweep (all three penalties set alike).
@@ -167,7 +167,7 @@ def _task_key(t: Task) -> list:
     return [t.scenario, t.dt, t.guard, t.variant, t.scenarios_file or ""]
 
 
-def _read_checkpoint(path: Path) -> dict:
+def read_checkpoint(path: Path) -> dict:
     """The records a checkpoint file holds, by task key. A last line cut short by a stop in
     mid-write is ignored (that run is done again)."""
     done = {}
@@ -205,7 +205,7 @@ def run_bench(scenarios=None, guards=None, jobs=None, out=Path("reports"), execu
     out = Path(out)
     tdir = out / "traces"
     tdir.mkdir(parents=True, exist_ok=True)
-    kept = _read_checkpoint(Path(checkpoint)) if checkpoint else {}
+    kept = read_checkpoint(Path(checkpoint)) if checkpoint else {}
     records = [kept[json.dumps(_task_key(t))] for t in tasks if json.dumps(_task_key(t)) in kept]
     todo = [t for t in tasks if json.dumps(_task_key(t)) not in kept]
     log = open(checkpoint, "a") if checkpoint else None

@@ -24,11 +24,21 @@ sys.path.insert(0, str(ROOT))
 
 def summarize(folder: Path, label: str, wall_s: float | None = None) -> dict:
     """Counts of a ``bench --random`` folder: per control period, violations, fallback steps,
-    the smallest clearance and the slowest step."""
+    the smallest clearance and the slowest step. A sweep stopped before its end has no
+    ``results.json``: the runs its ``runs.jsonl`` holds are summarized, and the label says
+    how many of the scenarios they are."""
+    from bench.bench import read_checkpoint
     from bench.scenarios import load_scenarios
 
-    recs = [r for r in json.loads((folder / "results.json").read_text()) if r["guard"] == "interval"]
     lib = load_scenarios(folder / "random_scenarios.toml")
+    if (folder / "results.json").exists():
+        recs = json.loads((folder / "results.json").read_text())
+    else:
+        recs = list(read_checkpoint(folder / "runs.jsonl").values())
+        if not recs:
+            raise SystemExit(f"summarize: {folder} has neither results.json nor a run in runs.jsonl")
+        label += f" (stopped after {len(recs)} of {len(lib)} scenarios)"
+    recs = [r for r in recs if r["guard"] == "interval"]
     masters = sorted({lib[r["scenario"]][0].master for r in recs})
     by_cert = {}
     for r in recs:

@@ -241,6 +241,21 @@ def test_a_checkpointed_bench_resumes_with_the_runs_it_holds(tmp_path, monkeypat
     assert len(json.loads((tmp_path / "b" / "results.json").read_text())) == 4
 
 
+def test_a_stopped_sweep_is_summarized_from_its_checkpoint(tmp_path):
+    from benchmarks.safety import summarize
+    d = tmp_path / "sweep"
+    d.mkdir()
+    (d / "random_scenarios.toml").write_text(TINY)
+    run_bench(scenarios=["lower"], guards=["interval"], jobs=1, out=tmp_path / "x",
+              scenarios_file=str(d / "random_scenarios.toml"), quick=True,
+              checkpoint=d / "runs.jsonl")
+    e = summarize(d, "a sweep")
+    assert e["n"] == 1 and e["label"] == "a sweep (stopped after 1 of 2 scenarios)"
+    with pytest.raises(SystemExit, match="neither results.json"):
+        (d / "runs.jsonl").write_text("")
+        summarize(d, "a sweep")
+
+
 def test_a_sweep_resumes_only_the_scenarios_its_arguments_draw(tmp_path, monkeypatch):
     import sys
 
