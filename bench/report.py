@@ -584,7 +584,10 @@ def _section_tube_coverage(page: _Page, cov: dict | None) -> None:
             f"margin {s['sym_margin_min']:.2f}); the plant's gravity error is at most "
             f"{s['torque_push_max']:.2f} of a joint's torque slack on the vertical arms, "
             f"where, seen in accelerations against the braking box, it reaches "
-            f"{s['gravity_share_max']:.3g}.")
+            f"{s['gravity_share_max']:.3g}"
+            + (f"; a brake set in M^½ s with one box of commands holds it with at most "
+               f"{s['sigma_push_max']:.2f} of the slack" if "sigma_push_max" in s else "")
+            + ".")
 
 
 def build_report(out: Path = Path("reports"), valid_zone: bool = True) -> list[Path]:

@@ -13,7 +13,8 @@ radius below 1); the range of the eigenvalues of ``M_p⁻¹ M`` over the box's 6
 largest is below 2); the gravity-error bound ``TG`` against the braking box's shape ``w``.
 Sampled, for the coordinates a tube could be built in: the same per-entry condition on
 ``M^½ M_p⁻¹ M^½`` (the shares in the speeds ``M^½ v``), and the gravity error against the
-torque slack (the push in torques, not accelerations).
+torque slack (the push in torques, not accelerations), and the share of the slack a brake set
+in ``M^½ s`` with one box of commands would need to hold it.
 The tube is built without its per-cell bounds (``tube_cells=False``): whether a tube exists
 is decided before they are searched.
 """
@@ -93,21 +94,43 @@ def inertia_ratios(arm, lo, hi, q2) -> dict:
     return {"eig_min": least, "eig_max": largest, "sym_R": [float(x) for x in sym]}
 
 
-def torque_push(arm, lo, hi, lim, n: int = 41) -> list[float]:
-    """Per joint, the plant's gravity error as a share of the joint's torque slack, sampled
-    over the corners of the box and an ``n × n`` grid of postures within the limits:
-    ``sup |G(q) − G_p(q)|_i / (τ_max,i − sup |G(q)|_i)`` (``inf`` where there is no slack).
-    The same push, seen in accelerations through ``|M_p⁻¹|``, is what ``gravity_share``
-    compares with the braking box."""
+def torque_push(arm, lo, hi, lim, n: int = 41) -> dict:
+    """The plant's gravity error against the braking authority, sampled over the corners of
+    the box and an ``n × n`` grid of postures within the limits (``slack_i = τ_max,i −
+    sup |G_i|``, the model's; ``inf`` where a joint has none):
+
+    - ``torque_push``: per joint ``sup |G − G_p|_i / slack_i``, the push in torques (the same
+      push seen in accelerations, through ``|M_p⁻¹|``, is what ``gravity_share`` compares with
+      the braking box);
+    - ``sigma_push``: the share of the slack a brake set in ``σ = M^½ s`` needs to hold it,
+      ``τ = h + M^½ u`` with ``u`` in one box ``U`` for every posture (docs/design.md §11): ``U``
+      the bounding box of the push ``M^-½ (G − G_p)`` over the postures and plants, the
+      share ``max_i (|M^½| U)_i / slack_i`` at the worst posture; below 1, a box-saturated
+      brake in those coordinates can hold every plant of the box with the rest to spare.
+    """
     q1, q2 = (g.ravel() for g in np.meshgrid(np.linspace(lim.q_min[0], lim.q_max[0], n),
                                              np.linspace(lim.q_min[1], lim.q_max[1], n)))
     g = _gravity(arm, q1, q2)
-    slack = [lim.tau_max[i] - np.abs(g[i]).max() for i in range(2)]
+    slack = np.array([lim.tau_max[i] - np.abs(g[i]).max() for i in range(2)])
+    if np.any(slack <= 0):
+        return {"torque_push": [float("inf")] * 2, "sigma_push": float("inf")}
+    m11, m12, m22 = _inertia(arm, q2)
+    sq = np.sqrt(m11 * m22 - m12 * m12)
+    t = np.sqrt(m11 + m22 + 2 * sq)
+    r11, r12, r22 = (m11 + sq) / t, m12 / t, (m22 + sq) / t      # M^½
+    det = r11 * r22 - r12 * r12
+    j11, j12, j22 = r22 / det, -r12 / det, r11 / det              # M^-½
     err = np.zeros(2)
+    push = np.zeros((2, len(q1)))
     for p in _corners(arm, lo, hi):
         gp = _gravity(p, q1, q2)
-        err = np.maximum(err, [np.abs(g[i] - gp[i]).max() for i in range(2)])
-    return [float(err[i] / slack[i]) if slack[i] > 0 else float("inf") for i in range(2)]
+        d1, d2 = g[0] - gp[0], g[1] - gp[1]
+        err = np.maximum(err, [np.abs(d1).max(), np.abs(d2).max()])
+        push = np.maximum(push, np.abs([j11 * d1 + j12 * d2, j12 * d1 + j22 * d2]))
+    U = push.max(axis=1)
+    need = np.maximum((np.abs(r11) * U[0] + np.abs(r12) * U[1]) / slack[0],
+                      (np.abs(r12) * U[0] + np.abs(r22) * U[1]) / slack[1])
+    return {"torque_push": [float(x) for x in err / slack], "sigma_push": float(need.max())}
 
 
 def share_margin(R) -> tuple[float, bool]:
@@ -137,7 +160,7 @@ def one(name: str, e: dict) -> dict:
             "tube": bool(P[L.P_TOK]), "R": R, "contraction_margin": margin,
             "contracts": contracts, **ratios, "sym_margin": sym_margin,
             "sym_contracts": sym_contracts, "gravity_share": list(gravity_shares(P)),
-            "torque_push": torque_push(arm, lo, hi, lim)}
+            **torque_push(arm, lo, hi, lim)}
 
 
 def main() -> int:
@@ -172,6 +195,7 @@ def main() -> int:
                "sym_contracts": sum(r["sym_contracts"] for r in rows),
                "sym_margin_min": min(r["sym_margin"] for r in rows),
                "torque_push_max": max((max(r["torque_push"]) for r in upright), default=0.0),
+               "sigma_push_max": max((r["sigma_push"] for r in upright), default=0.0),
                "gravity_share_max": max((max(x for x in r["gravity_share"] if x is not None)
                                          for r in upright), default=0.0)}
     out = {"commit": _commit(), "seed": args.seed, "uncertainty": args.uncertainty,

@@ -462,3 +462,22 @@ def test_the_coverage_shares_in_symmetric_coordinates_are_those_of_the_square_ro
     # a symmetric matrix's diagonal lies within its eigenvalues' range
     assert max(sym[0], sym[3]) <= max(1 - min(eig), max(eig) - 1) + 1e-12
     assert share_margin(got["sym_R"])[1] and not share_margin([1.2, 0.0, 0.0, 0.1])[1]
+
+
+def test_the_coverage_push_needs_at_least_the_torque_error_itself():
+    # sigma_push bounds |M^½| U, U the box of every push M^-½ ΔG: at least |ΔG| itself
+    from dataclasses import replace as _replace
+
+    from benchmarks.tube_coverage import torque_push
+    from guard import PAPER_ARM, PAPER_HIGH, GuardParams
+    from guard.robust import param_box
+    arm = _replace(PAPER_ARM, g=9.81)
+    lim = _replace(PAPER_HIGH, tau_max=(40.0, 10.0))
+    lo, hi = param_box(arm, GuardParams(param_uncertainty=0.1))
+    got = torque_push(arm, lo, hi, lim, n=21)
+    assert 0 < max(got["torque_push"]) <= got["sigma_push"] < 1
+    flat = torque_push(PAPER_ARM, *param_box(PAPER_ARM, GuardParams(param_uncertainty=0.1)),
+                       PAPER_HIGH, n=11)
+    assert flat == {"torque_push": [0.0, 0.0], "sigma_push": 0.0}
+    weak = torque_push(arm, lo, hi, PAPER_HIGH, n=11)       # cannot hold itself up
+    assert weak["sigma_push"] == float("inf")
