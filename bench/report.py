@@ -585,9 +585,10 @@ def _section_tube_coverage(page: _Page, cov: dict | None) -> None:
             f"{s['torque_push_max']:.2f} of a joint's torque slack on the vertical arms, "
             f"where, seen in accelerations against the braking box, it reaches "
             f"{s['gravity_share_max']:.3g}"
-            + (f"; a brake set in M^½ s with one box of commands holds it with at most "
+            + (f"; a brake set in M^½ s with one box of commands can cancel it with at most "
                f"{s['sigma_push_max']:.2f} of the slack" if "sigma_push_max" in s else "")
-            + ".")
+            + ". Both are necessary for a tube in those coordinates, not sufficient, and "
+              "sampled, not proven.")
 
 
 def build_report(out: Path = Path("reports"), valid_zone: bool = True) -> list[Path]:
