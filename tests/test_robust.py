@@ -266,7 +266,9 @@ def _violator(name):
                    "admits no tube on this arm, and the worst-case rollout it falls back on "
                    "violates here; strict, so that a change shows up here and the record is "
                    "updated")
-@pytest.mark.parametrize("name", ["random-220-79", "attack-9-0", "random-221-33"])
+@pytest.mark.parametrize("name", ["random-220-79", "attack-9-0", "random-221-33",
+                                  # the deepest of the ±10 % and noise sweep of seed 236
+                                  "random-236-863"])
 def test_known_robust_violations_are_still_open(name):
     from bench.runner import run
     assert run(_violator(name), "interval").metrics.max_violation_rad == 0.0
