@@ -448,10 +448,10 @@ def test_the_coverage_shares_in_symmetric_coordinates_are_those_of_the_square_ro
     sym, eig = np.zeros(4), []
     for p in _corners(PAPER_ARM, lo, hi):
         for k, c in enumerate(q2):
-            m = np.array(_inertia(PAPER_ARM, np.array([c])))[:, 0]
-            mp = np.array(_inertia(p, np.array([c])))[:, 0]
-            M = np.array([[m[0], m[1]], [m[1], m[2]]])
-            Mp = np.array([[mp[0], mp[1]], [mp[1], mp[2]]])
+            e11, e12, e22 = np.array(_inertia(PAPER_ARM, np.array([c])))[:, 0]
+            p11, p12, p22 = np.array(_inertia(p, np.array([c])))[:, 0]
+            M = np.array([[e11, e12], [e12, e22]])
+            Mp = np.array([[p11, p12], [p12, p22]])
             w, V = np.linalg.eigh(M)
             root = V @ np.diag(np.sqrt(w)) @ V.T
             Y = root @ np.linalg.inv(Mp) @ root
