@@ -6,8 +6,9 @@
     python benchmarks/safety.py summarize DIR --label "..."   (an existing bench --random run)
 
 A sweep appends every finished run to ``DIR/runs.jsonl``; ``sweep ... --resume`` with the
-same arguments continues a stopped one from there. Each command adds an entry to ``reports/safety.json`` (``--out``), which ``armguard report``
-shows in its "Safety sweeps and attack" section. Sweeps run the interval guard with its
+same arguments continues a stopped one from there, and ``summarize DIR`` counts what a stopped
+one ran. Each command adds an entry to ``reports/safety.json`` (``--out``), which ``armguard
+report`` shows in its "Safety sweeps and attack" section. Sweeps run the interval guard with its
 default parameters (unknown master ordering) through ``armguard bench --random``.
 """
 from __future__ import annotations

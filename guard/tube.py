@@ -196,8 +196,8 @@ def postures(P, q2l, q2h):
     if not (f0 == f0 and f1 == f1):
         i0 = 0
         i1 = K - 1
-    # twelve scalars, not an array: this runs at every plan step, and numba allocated the
-    # array on the heap each time
+    # twelve scalars, not an array: this runs at every plan step, and an array there is a
+    # heap allocation each time (the time it cost was within the machine's noise, measured)
     r11 = r12 = r21 = r22 = c1 = c2 = g1 = g2 = n11 = n12 = n22 = fm = 0.0
     for c in range(i0, i1 + 1):
         k = _TQ0 + c * _NCF
