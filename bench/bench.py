@@ -163,8 +163,9 @@ def _execute_dask(tasks, scheduler, done=lambda t, r: None):
     return results
 
 
-def _task_key(t: Task) -> list:
-    return [t.scenario, t.dt, t.guard, t.variant, t.scenarios_file or ""]
+def _task_key(t: Task) -> str:
+    """A task's key in a checkpoint file (the JSON of what identifies its run)."""
+    return json.dumps([t.scenario, t.dt, t.guard, t.variant, t.scenarios_file or ""])
 
 
 def read_checkpoint(path: Path) -> dict:
@@ -178,7 +179,7 @@ def read_checkpoint(path: Path) -> dict:
             row = json.loads(line)
         except json.JSONDecodeError:
             continue
-        done[json.dumps(row["key"])] = row["record"]
+        done[row["key"]] = row["record"]
     return done
 
 
@@ -206,8 +207,8 @@ def run_bench(scenarios=None, guards=None, jobs=None, out=Path("reports"), execu
     tdir = out / "traces"
     tdir.mkdir(parents=True, exist_ok=True)
     kept = read_checkpoint(Path(checkpoint)) if checkpoint else {}
-    records = [kept[json.dumps(_task_key(t))] for t in tasks if json.dumps(_task_key(t)) in kept]
-    todo = [t for t in tasks if json.dumps(_task_key(t)) not in kept]
+    records = [kept[_task_key(t)] for t in tasks if _task_key(t) in kept]
+    todo = [t for t in tasks if _task_key(t) not in kept]
     log = open(checkpoint, "a") if checkpoint else None
     if log and log.tell() and not Path(checkpoint).read_text().endswith("\n"):
         log.write("\n")     # after a line cut short: the next record starts a line of its own

@@ -48,6 +48,13 @@ def _gravity(a, q1, q2):
     return g1 * np.cos(q1) + g2 * c12, g2 * c12
 
 
+def _root(m11, m12, m22):
+    """The entries of ``M^½`` of the 2 × 2 SPD matrices ``M``: ``(M + √det I) / √(tr + 2 √det)``."""
+    sq = np.sqrt(m11 * m22 - m12 * m12)
+    t = np.sqrt(m11 + m22 + 2 * sq)
+    return (m11 + sq) / t, m12 / t, (m22 + sq) / t
+
+
 def _corners(arm, lo, hi):
     for corner in itertools.product((0, 1), repeat=len(_BOXED)):
         yield replace(arm, **{k: getattr(hi if c else lo, k) for k, c in zip(_BOXED, corner)})
@@ -62,14 +69,11 @@ def inertia_ratios(arm, lo, hi, q2) -> dict:
     - ``sym_R``: the per-entry shares ``sup |Y − I|`` (R11, R12, R21, R22) of the same
       ratio in symmetric coordinates, ``Y = M^½ M_p⁻¹ M^½`` (similar to ``X``, so the same
       eigenvalues, but symmetric: its entries stay within their range), what the per-entry
-      condition of :func:`guard.tube.contraction_margin` reads for a tube in the speeds
+      condition of :func:`guard.tube.share_condition` reads for a tube in the speeds
       ``M^½ v`` instead of ``v``.
     """
     m11, m12, m22 = _inertia(arm, q2)
-    # M^½ of a 2 × 2 SPD matrix: (M + √det I) / √(tr + 2 √det)
-    sq = np.sqrt(m11 * m22 - m12 * m12)
-    t = np.sqrt(m11 + m22 + 2 * sq)
-    r11, r12, r22 = (m11 + sq) / t, m12 / t, (m22 + sq) / t
+    r11, r12, r22 = _root(m11, m12, m22)
     least, largest = np.inf, 0.0
     sym = np.zeros(4)
     for p in _corners(arm, lo, hi):
@@ -114,10 +118,7 @@ def torque_push(arm, lo, hi, lim, n: int = 41) -> dict:
     slack = np.array([lim.tau_max[i] - np.abs(g[i]).max() for i in range(2)])
     if np.any(slack <= 0):
         return {"torque_push": [float("inf")] * 2, "sigma_push": float("inf")}
-    m11, m12, m22 = _inertia(arm, q2)
-    sq = np.sqrt(m11 * m22 - m12 * m12)
-    t = np.sqrt(m11 + m22 + 2 * sq)
-    r11, r12, r22 = (m11 + sq) / t, m12 / t, (m22 + sq) / t      # M^½
+    r11, r12, r22 = _root(*_inertia(arm, q2))                     # M^½
     det = r11 * r22 - r12 * r12
     j11, j12, j22 = r22 / det, -r12 / det, r11 / det              # M^-½
     err = np.zeros(2)
@@ -133,20 +134,12 @@ def torque_push(arm, lo, hi, lim, n: int = 41) -> dict:
     return {"torque_push": [float(x) for x in err / slack], "sigma_push": float(need.max())}
 
 
-def share_margin(R) -> tuple[float, bool]:
-    """``(1 − R11)(1 − R22) − R12 R21`` and whether the per-entry condition holds (both own
-    shares below 1 and the margin positive), as :func:`guard.tube.contraction_margin`."""
-    r11, r12, r21, r22 = R
-    m = (1 - r11) * (1 - r22) - r12 * r21
-    return float(m), bool(r11 < 1 and r22 < 1 and m > 0)
-
-
 def one(name: str, e: dict) -> dict:
     from guard import layout as L
     from guard.guard import param_vector
     from guard.params import ArmParams, GuardParams, Limits
     from guard.robust import param_box
-    from guard.tube import contraction_margin, gravity_shares
+    from guard.tube import contraction_margin, gravity_shares, share_condition
     arm = ArmParams(**e["arm"])
     lim = Limits(**{k: tuple(v) for k, v in e["limits"].items()})
     gp = GuardParams(**e["guard"])
@@ -155,7 +148,7 @@ def one(name: str, e: dict) -> dict:
     lo, hi = param_box(arm, gp)
     ratios = inertia_ratios(arm, lo, hi, np.linspace(lim.q_min[1], lim.q_max[1], 61))
     margin, contracts = contraction_margin(P)
-    sym_margin, sym_contracts = share_margin(ratios["sym_R"])
+    sym_margin, sym_contracts = share_condition(*ratios["sym_R"])
     return {"name": name, "dt": e["dt"], "master": e["master"], "g": arm.g,
             "tube": bool(P[L.P_TOK]), "R": R, "contraction_margin": margin,
             "contracts": contracts, **ratios, "sym_margin": sym_margin,

@@ -51,7 +51,7 @@ from .layout import (CELL_FIELDS, FUNNEL_RUNGS, P_FM, P_NFUN, P_TQ, TUBE_CELLS, 
 __all__ = ["depth", "braking_scale", "tube_accel", "tube_torque", "tube_map", "map_inputs", "plan_step",
            "tube_plan",
            "enclose_step", "tube_accept", "fill_tube", "no_tube_reason",
-           "contraction_margin", "gravity_shares", "KAPPAS"]
+           "share_condition", "contraction_margin", "gravity_shares", "KAPPAS"]
 
 #: Candidate values of the buffer's position feedback κ δt, strongest first; the build takes
 #: the one with the shallowest buffers whose terminal sets verify (:func:`fill_tube`).
@@ -894,14 +894,18 @@ def _write_cells(P, rows) -> None:
             P[P_TQ[c, j]] = v
 
 
-def contraction_margin(P: np.ndarray) -> tuple[float, bool]:
-    """``((1 − R11)(1 − R22) − R12 R21, holds)`` of the tube's per-entry shares in ``P``:
-    whether a per-joint proportional brake can be shown to contract at all under them (a
-    nonnegative 2 × 2 matrix's spectral radius below 1: both own shares below 1 and the
-    margin positive), whatever its gains or cap."""
-    r11, r12, r21, r22 = P[P_TR11], P[P_TR12], P[P_TR21], P[P_TR22]
+def share_condition(r11, r12, r21, r22) -> tuple[float, bool]:
+    """``((1 − R11)(1 − R22) − R12 R21, holds)`` for per-entry shares ``R``: whether a
+    per-joint proportional brake can be shown to contract at all under them (a nonnegative
+    2 × 2 matrix's spectral radius below 1: both own shares below 1 and the margin
+    positive), whatever its gains or cap."""
     margin = float((1.0 - r11) * (1.0 - r22) - r12 * r21)
     return margin, bool(r11 < 1.0 and r22 < 1.0 and margin > 0.0)
+
+
+def contraction_margin(P: np.ndarray) -> tuple[float, bool]:
+    """:func:`share_condition` of the tube's per-entry shares in ``P``."""
+    return share_condition(P[P_TR11], P[P_TR12], P[P_TR21], P[P_TR22])
 
 
 def gravity_shares(P: np.ndarray) -> tuple:

@@ -230,8 +230,8 @@ def test_a_checkpointed_bench_resumes_with_the_runs_it_holds(tmp_path, monkeypat
     monkeypatch.setattr(bb, "run_task", lambda t: ran.append(t) or real(t))
     again = run_bench(out=tmp_path / "b", checkpoint=ck, **kw)
     assert len(ran) == 2
-    kept = {json.dumps(json.loads(x)["key"]) for x in lines[:2]}
-    assert all(json.dumps(bb._task_key(t)) not in kept for t in ran)
+    kept = {json.loads(x)["key"] for x in lines[:2]}
+    assert all(bb._task_key(t) not in kept for t in ran)
     key = lambda r: (r["scenario"], r["guard"])  # noqa: E731
     drop = ("wall_s", "step_us_p50", "step_us_p99", "step_us_max", "decide_us_p50",
             "decide_us_p99", "decide_us_max")
@@ -439,7 +439,8 @@ def test_the_tube_coverage_renders_in_the_report(small_results, tmp_path):
 
 def test_the_coverage_shares_in_symmetric_coordinates_are_those_of_the_square_root():
     # benchmarks/tube_coverage.py's sampled Y = M^½ M_p⁻¹ M^½ against numpy's eigh-built root
-    from benchmarks.tube_coverage import _corners, _inertia, inertia_ratios, share_margin
+    from benchmarks.tube_coverage import _corners, _inertia, inertia_ratios
+    from guard.tube import share_condition
     from guard import PAPER_ARM, GuardParams
     from guard.robust import param_box
     lo, hi = param_box(PAPER_ARM, GuardParams(param_uncertainty=0.1))
@@ -461,7 +462,7 @@ def test_the_coverage_shares_in_symmetric_coordinates_are_those_of_the_square_ro
     assert np.isclose(got["eig_min"], min(eig)) and np.isclose(got["eig_max"], max(eig))
     # a symmetric matrix's diagonal lies within its eigenvalues' range
     assert max(sym[0], sym[3]) <= max(1 - min(eig), max(eig) - 1) + 1e-12
-    assert share_margin(got["sym_R"])[1] and not share_margin([1.2, 0.0, 0.0, 0.1])[1]
+    assert share_condition(*got["sym_R"])[1] and not share_condition(1.2, 0.0, 0.0, 0.1)[1]
 
 
 def test_the_coverage_push_needs_at_least_the_torque_error_itself():
