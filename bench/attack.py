@@ -10,6 +10,12 @@ is told the box and the noise bounds, and the master adds the noise ("uniform" o
 "worst"). The score of a scenario is the guard's smallest clearance to a limit over the run [rad]
 (negative: a violation). The worst scenarios are written as a scenario file that
 ``armguard simulate --scenarios-file`` and ``armguard bench --scenarios-file`` replay.
+
+``certificate="tube"`` aims the search at one claim: a scenario whose guard builds on another
+certificate is recorded but not run, and neither scores nor steers the search, so the
+population moves toward the arms that the proven tube covers and, among those, to the
+smallest clearance. (Without it, under a declared box the search is drawn to the arms that
+fall back on the unproven rollout, whose violations are already recorded.)
 """
 from __future__ import annotations
 
@@ -34,11 +40,16 @@ class Trial:
     entry: dict
     clearance_rad: float
     fallbacks: int
+    #: what the guard's certificates rested on (``IntervalGuard.certificate``)
+    certificate: str = ""
+    #: False: not run, its certificate is not the one the attack aims at
+    on_target: bool = True
 
     @property
     def score(self) -> float:
-        """Lower is worse for the guard: clearance, less 1 µrad per fallback step."""
-        return self.clearance_rad - 1e-6 * self.fallbacks
+        """Lower is worse for the guard: clearance, less 1 µrad per fallback step (+inf off
+        target)."""
+        return self.clearance_rad - 1e-6 * self.fallbacks if self.on_target else math.inf
 
 
 @dataclass(frozen=True)
@@ -47,11 +58,12 @@ class AttackResult:
 
     Attributes
     ----------
-    trials : list of Trial     every scenario tried, in order
+    trials : list of Trial     every scenario tried, in order (off-target ones not run)
     seed : int
     rounds : int               cross-entropy rounds after the uniform one
     wall_s : float             wall time [s]
-    best_per_round : list      smallest clearance after each round [rad]
+    best_per_round : list      smallest clearance on target after each round [rad]
+    certificate : str or None  the certificate aimed at (None: every scenario is run)
     """
 
     trials: list
@@ -59,26 +71,40 @@ class AttackResult:
     rounds: int
     wall_s: float
     best_per_round: list = field(default_factory=list)
+    certificate: str | None = None
+
+    @property
+    def run_trials(self) -> list:
+        """The trials that were run (on target)."""
+        return [t for t in self.trials if t.on_target]
 
     @property
     def worst(self) -> list:
-        return sorted(self.trials, key=lambda t: t.score)
+        """The trials run, worst first."""
+        return sorted(self.run_trials, key=lambda t: t.score)
 
     @property
     def min_clearance_rad(self) -> float:
-        return min(t.clearance_rad for t in self.trials)
+        """Smallest clearance of the trials run [rad] (+inf if none was)."""
+        return min((t.clearance_rad for t in self.run_trials), default=math.inf)
 
     def summary(self) -> str:
+        ran = self.run_trials
+        aim = (f" ({len(ran)} on the {self.certificate} certificate, the others not run)"
+               if self.certificate else "")
+        head = (f"attack (seed {self.seed}): {len(self.trials)} scenarios{aim} in "
+                f"{self.wall_s:.0f} s (1 uniform + {self.rounds} cross-entropy rounds)")
+        if not ran:
+            return head + "; none was run"
         w = self.worst[0]
-        viol = sum(t.clearance_rad < 0 for t in self.trials)
-        fb = sum(t.fallbacks for t in self.trials)
-        return (f"attack (seed {self.seed}): {len(self.trials)} scenarios in {self.wall_s:.0f} s "
-                f"(1 uniform + {self.rounds} cross-entropy rounds); violations: {viol}; "
-                f"fallback steps: {fb}; smallest clearance {w.clearance_rad:.3e} rad "
-                f"({w.entry['description']}, δt = {w.entry['dt'] * 1e3:g} ms)")
+        viol = sum(t.clearance_rad < 0 for t in ran)
+        fb = sum(t.fallbacks for t in ran)
+        return (f"{head}; violations: {viol}; fallback steps: {fb}; smallest clearance "
+                f"{w.clearance_rad:.3e} rad ({w.entry['description']}, "
+                f"δt = {w.entry['dt'] * 1e3:g} ms)")
 
     def write(self, path, k: int = 10) -> Path:
-        """The ``k`` worst scenarios as a replayable scenario file."""
+        """The ``k`` worst scenarios run as a replayable scenario file."""
         entries = {}
         for i, t in enumerate(self.worst[:k]):
             e = dict(t.entry)
@@ -90,26 +116,31 @@ class AttackResult:
 
 def evaluate(args) -> Trial:
     """Run the interval guard (default parameters, told any declared uncertainty) on the
-    scenario of one point."""
+    scenario of one point, unless its certificate is not the one aimed at."""
     import scipy.linalg  # noqa: F401 - loaded before numba (see fmu_src/armguard_fmu.py)
 
-    from .runner import run
+    from .runner import build, run
     from .scenarios import scenario_from_entry
 
-    x, t_end, masters, dts, u, noise = args
+    x, t_end, masters, dts, u, noise, target = args
+    x = tuple(float(v) for v in x)
     entry = entry_from_unit(x[:len(DIMS)], t_end=t_end, masters=masters, dts=dts)
     if u > 0 or noise:
         entry = uncertain(entry, x[len(DIMS):], u, noise)
     sc = scenario_from_entry("attack", entry)
-    m = run(sc, "interval").metrics
+    ctrl = build(sc, "interval")
+    if target is not None and ctrl.certificate != target:
+        return Trial(x, entry, math.inf, 0, ctrl.certificate, on_target=False)
+    r = run(sc, "interval", ctrl=ctrl)
+    m = r.metrics
     clearance = m.min_clearance_rad if m.max_violation_rad == 0 else -m.max_violation_rad
-    return Trial(tuple(float(v) for v in x), entry, float(clearance), int(m.fallbacks))
+    return Trial(x, entry, float(clearance), int(m.fallbacks), r.certificate)
 
 
 def attack(n_random: int = 64, rounds: int = 4, population: int = 32, elite: float = 0.2,
            seed: int = 0, t_end: float = 2.0, masters=("gauss-seidel", "jacobi"), dts=DTS,
            jobs: int = 1, progress: bool = True, uncertainty: float = 0.0,
-           noise: dict | None = None) -> AttackResult:
+           noise: dict | None = None, certificate: str | None = None) -> AttackResult:
     """Seeded random search then cross-entropy rounds; see the module docstring.
 
     Parameters
@@ -122,6 +153,8 @@ def attack(n_random: int = 64, rounds: int = 4, population: int = 32, elite: flo
     jobs : int           worker processes
     uncertainty : float  relative parameter box the true plant is searched in (0: exact)
     noise : dict         ``{"kind", "q" [rad], "dq" [rad/s]}`` measurement noise, or None
+    certificate : str    run only the scenarios whose guard builds on this certificate
+                         (one of ``guard.guard.CERTIFICATES``); None: all
     """
     for name, v in (("n_random", n_random), ("population", population)):
         if not isinstance(v, int) or v < 1:
@@ -132,6 +165,9 @@ def attack(n_random: int = 64, rounds: int = 4, population: int = 32, elite: flo
         raise ValueError(f"elite must be in (0, 1], got {elite!r}")
     if not (math.isfinite(uncertainty) and 0 <= uncertainty < 1):
         raise ValueError(f"uncertainty must be in [0, 1), got {uncertainty!r}")
+    from guard.guard import CERTIFICATES
+    if certificate is not None and certificate not in CERTIFICATES:
+        raise ValueError(f"certificate must be one of {CERTIFICATES} or None, got {certificate!r}")
     dims = len(DIMS) + (len(PLANT_DIMS) if uncertainty > 0 or noise else 0)
     rng = np.random.default_rng(seed)
     t0 = time.perf_counter()
@@ -147,17 +183,20 @@ def attack(n_random: int = 64, rounds: int = 4, population: int = 32, elite: flo
     ex = ProcessPoolExecutor(jobs) if jobs > 1 else None
     try:
         def run_batch(X):
-            args = [(x, t_end, tuple(masters), tuple(dts), uncertainty, noise) for x in X]
+            args = [(x, t_end, tuple(masters), tuple(dts), uncertainty, noise, certificate)
+                    for x in X]
             it = ex.map(evaluate, args) if ex else map(evaluate, args)
             for t in it:
                 trials.append(t)
                 bar and bar.update()
-            best.append(min(t.clearance_rad for t in trials))
+            best.append(min((t.clearance_rad for t in trials if t.on_target), default=math.inf))
 
         run_batch(rng.random((n_random, dims)))
         for _ in range(rounds):
-            n_el = max(2, int(math.ceil(elite * len(trials))))
-            E = np.array([t.x for t in sorted(trials, key=lambda t: t.score)[:n_el]])
+            # fitted to the trials run (all of them while none is)
+            pool = [t for t in trials if t.on_target] or trials
+            n_el = max(2, int(math.ceil(elite * len(pool))))
+            E = np.array([t.x for t in sorted(pool, key=lambda t: t.score)[:n_el]])
             mu = E.mean(axis=0)
             sd = np.maximum(E.std(axis=0), 0.02)
             run_batch(np.clip(rng.normal(mu, sd, (population, dims)), 0.0, 1.0 - 1e-9))
@@ -165,4 +204,4 @@ def attack(n_random: int = 64, rounds: int = 4, population: int = 32, elite: flo
         if ex:
             ex.shutdown()
         bar and bar.close()
-    return AttackResult(trials, seed, rounds, time.perf_counter() - t0, best)
+    return AttackResult(trials, seed, rounds, time.perf_counter() - t0, best, certificate)

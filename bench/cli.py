@@ -120,7 +120,7 @@ def cmd_attack(a) -> int:
     noise = noise_table(a.noise_kind, a.noise_q, a.noise_dq)
     res = attack(n_random=a.random, rounds=a.rounds, population=a.population, elite=a.elite,
                  seed=a.seed, t_end=a.t_end, masters=masters, jobs=a.jobs,
-                 uncertainty=a.uncertainty, noise=noise)
+                 uncertainty=a.uncertainty, noise=noise, certificate=a.certificate)
     path = res.write(Path(a.out), a.keep)
     print(res.summary())
     print(f"wrote the {min(a.keep, len(res.trials))} worst scenarios to {path} "
@@ -212,6 +212,8 @@ def _add_bench(sub) -> None:
 
 
 def _add_attack(sub) -> None:
+    from guard.guard import CERTIFICATES
+
     s = sub.add_parser("attack", help="search for scenarios that bring the guard closest to a "
                                       "limit (random + cross-entropy); writes the worst as a "
                                       "replayable scenario file")
@@ -240,6 +242,9 @@ def _add_attack(sub) -> None:
                    help="measurement error bound [rad/s]")
     s.add_argument("--noise-kind", choices=["uniform", "worst"], default="worst",
                    help="how the master draws the noise (default worst)")
+    s.add_argument("--certificate", choices=CERTIFICATES, default=None,
+                   help="run only the scenarios whose guard builds on this certificate, and "
+                        "search among those (e.g. tube: attack the proof under a declared box)")
     s.add_argument("--out", default="reports/attack_scenarios.toml",
                    help="scenario file to write (default reports/attack_scenarios.toml)")
     s.set_defaults(func=cmd_attack)

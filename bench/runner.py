@@ -9,7 +9,7 @@ from guard.sim import Plant, Trace, simulate
 from .methods import make_method
 from .scenarios import Scenario
 
-__all__ = ["RunResult", "run", "method_options"]
+__all__ = ["RunResult", "run", "build", "method_options"]
 
 
 @dataclass(frozen=True)
@@ -36,10 +36,18 @@ def method_options(scenario: Scenario, method: str, options: dict | None) -> dic
     return {**base, **(options or {})}
 
 
+def build(scenario: Scenario, method: str, options: dict | None = None):
+    """``method`` built for ``scenario`` as :func:`run` builds it (its ``certificate`` says
+    what an interval guard's certificates will rest on)."""
+    return make_method(method, scenario.model, scenario.limits, scenario.dt,
+                       **method_options(scenario, method, options))
+
+
 def run(scenario: Scenario, method: str, via: str = "python", options: dict | None = None,
-        warmup: bool = True, fmu_dir=None) -> RunResult:
+        warmup: bool = True, fmu_dir=None, ctrl=None) -> RunResult:
     """Simulate ``method`` on ``scenario`` (``via='python'`` or ``'fmu'``, from ``fmu_dir``,
-    default :func:`fmu_src.fmu_dir`)."""
+    default :func:`fmu_src.fmu_dir`); ``ctrl``, if given, is ``build(scenario, method,
+    options)`` made by the caller, not yet stepped."""
     if via == "fmu":
         if method != "interval":
             raise ValueError("--via fmu runs the interval guard FMU; baselines run in Python")
@@ -48,8 +56,7 @@ def run(scenario: Scenario, method: str, via: str = "python", options: dict | No
         return RunResult(scenario, method, via, trace, trace.metrics())
     if via != "python":
         raise ValueError(f"via must be 'python' or 'fmu', got {via!r}")
-    ctrl = make_method(method, scenario.model, scenario.limits, scenario.dt,
-                       **method_options(scenario, method, options))
+    ctrl = ctrl if ctrl is not None else build(scenario, method, options)
     if warmup and hasattr(ctrl, "warmup"):
         ctrl.warmup()
     plant = Plant(scenario.arm, scenario.limits, scenario.q0, scenario.dq0)

@@ -29,6 +29,7 @@ def summarize(folder: Path, label: str, wall_s: float | None = None) -> dict:
     ``results.json``: the runs its ``runs.jsonl`` holds are summarized, and the label says
     how many of the scenarios they are."""
     from bench.bench import read_checkpoint
+    from bench.runner import build
     from bench.scenarios import load_scenarios
 
     lib = load_scenarios(folder / "random_scenarios.toml")
@@ -44,7 +45,7 @@ def summarize(folder: Path, label: str, wall_s: float | None = None) -> dict:
     by_cert = {}
     for r in recs:
         # recorded by the run; a folder written before it was: the guard rebuilt (~5 s each)
-        cert = r.get("certificate") or _certificate(lib[r["scenario"]][0])
+        cert = r.get("certificate") or build(lib[r["scenario"]][0], "interval").certificate
         d = by_cert.setdefault(cert,
                                {"n": 0, "violations": 0, "fallback_steps": 0})
         d["n"] += 1
@@ -67,15 +68,6 @@ def summarize(folder: Path, label: str, wall_s: float | None = None) -> dict:
             "step_us_p50_median": sorted(r["step_us_p50"] for r in recs)[len(recs) // 2],
             "step_us_max": max(r["step_us_max"] for r in recs),
             "per_dt": per_dt, "per_certificate": by_cert, "wall_s": wall_s}
-
-
-def _certificate(scenario) -> str:
-    """What the guard's certificates rest on in ``scenario`` (``IntervalGuard.certificate``)."""
-    from bench.methods import make_method
-    from bench.runner import method_options
-    g = make_method("interval", scenario.model, scenario.limits, scenario.dt,
-                    **method_options(scenario, "interval", None))
-    return g.certificate
 
 
 def _commit() -> str:
@@ -119,6 +111,8 @@ def _parser() -> argparse.ArgumentParser:
     a.add_argument("--t-end", type=float, default=2.0)
     a.add_argument("--jobs", type=int, default=None)
     a.add_argument("--scenarios-out", default=str(ROOT / "reports" / "attack_scenarios.toml"))
+    a.add_argument("--certificate", default=None,
+                   help="aim at one of guard.guard.CERTIFICATES (e.g. tube); the others are not run")
     for x, kind in ((s, "uniform"), (a, "worst")):
         x.add_argument("--uncertainty", type=float, default=0.0,
                        help="true plants within ±this of the model (m, lc, I), guard told so")
@@ -176,15 +170,21 @@ def main() -> int:
         noise, suffix = _declared(args)
         res = attack(n_random=args.random, rounds=args.rounds, population=args.population,
                      seed=args.seed, t_end=args.t_end, jobs=args.jobs or os.cpu_count() or 1,
-                     uncertainty=args.uncertainty, noise=noise)
+                     uncertainty=args.uncertainty, noise=noise, certificate=args.certificate)
         path = res.write(Path(args.scenarios_out))
+        ran = res.run_trials
+        if not ran:
+            raise SystemExit(f"attack: no scenario of {len(res.trials)} had the "
+                             f"{args.certificate} certificate")
         w = res.worst[0]
         label = (f"attack --random {args.random} --rounds {args.rounds} "
                  f"--population {args.population} --seed {args.seed}") + suffix
+        if args.certificate:
+            label += f" --certificate {args.certificate}"
         _store(out, {"kind": "attack", "label": label,
-                     "tried": len(res.trials), "wall_s": res.wall_s,
-                     "violations": sum(t.clearance_rad < 0 for t in res.trials),
-                     "fallback_steps": sum(t.fallbacks for t in res.trials),
+                     "tried": len(res.trials), "run": len(ran), "wall_s": res.wall_s,
+                     "violations": sum(t.clearance_rad < 0 for t in ran),
+                     "fallback_steps": sum(t.fallbacks for t in ran),
                      "min_clearance_rad": w.clearance_rad, "worst": w.entry,
                      "best_per_round": res.best_per_round, "t_end_s": args.t_end,
                      "scenarios_file": str(path)})

@@ -1,5 +1,6 @@
 """The adversary: a quick `armguard attack`, replay of what it writes, and the pinned
 regression set of the worst scenarios found so far (docs/design.md §7)."""
+import math
 from pathlib import Path
 
 import pytest
@@ -71,3 +72,31 @@ def test_attack_searches_the_plant_inside_the_declared_box():
     assert res.worst[0].clearance_rad >= 0.0, res.summary()
     with pytest.raises(ValueError, match="uncertainty"):
         attack(uncertainty=1.0)
+
+
+def test_attack_aimed_at_the_tube_runs_only_tube_scenarios_and_searches_among_them():
+    """``certificate="tube"``: a scenario whose guard falls back on the rollout is recorded,
+    not run, and neither scores nor steers; every scenario run was on the tube."""
+    from bench.runner import build
+    from bench.scenarios import scenario_from_entry
+
+    res = attack(n_random=6, rounds=1, population=3, seed=3, t_end=0.3, jobs=1, progress=False,
+                 uncertainty=0.1, certificate="tube")
+    assert len(res.trials) == 9 and res.certificate == "tube"
+    ran, skipped = res.run_trials, [t for t in res.trials if not t.on_target]
+    assert ran and skipped, res.summary()   # the seed draws both kinds of arm
+    for t in ran:
+        assert t.certificate == "tube" and math.isfinite(t.clearance_rad)
+    for t in skipped:
+        assert t.certificate == "worst-case rollout" and t.score == math.inf
+        assert t.fallbacks == 0 and t.clearance_rad == math.inf
+    # the claim is the guard's own: rebuilt from the recorded table, the same certificate
+    for t in ran[:1] + skipped[:1]:
+        assert build(scenario_from_entry("x", t.entry), "interval").certificate == t.certificate
+    assert res.worst == sorted(ran, key=lambda t: t.score)
+    assert res.min_clearance_rad == min(t.clearance_rad for t in ran)
+    assert res.best_per_round[-1] == res.min_clearance_rad
+    assert f"{len(ran)} on the tube certificate" in res.summary()
+    assert res.min_clearance_rad >= 0.0, res.summary()
+    with pytest.raises(ValueError, match="certificate"):
+        attack(certificate="proof")
