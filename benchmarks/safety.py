@@ -185,7 +185,9 @@ def main() -> int:
                      "tried": len(res.trials), "run": len(ran), "wall_s": res.wall_s,
                      "violations": sum(t.clearance_rad < 0 for t in ran),
                      "fallback_steps": sum(t.fallbacks for t in ran),
-                     "min_clearance_rad": w.clearance_rad, "worst": w.entry,
+                     # the smallest clearance of all run; "worst" is the worst by the
+                     # search's score, which also charges fallback steps
+                     "min_clearance_rad": res.min_clearance_rad, "worst": w.entry,
                      "best_per_round": res.best_per_round, "t_end_s": args.t_end,
                      "scenarios_file": str(path)})
     return 0

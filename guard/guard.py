@@ -248,6 +248,7 @@ def param_vector(arm: ArmParams, limits: Limits, dt: float,
     P[L.P_VREST] = 1e-6
     P[L.P_HSTEPS] = min(20000, math.ceil(10.0 / dt))
     P[L.P_LSITER] = 5
+    P[L.P_PLANCAP] = params.max_plan_steps
     P[L.P_ROLLOUT] = 1.0
     P[L.P_MSLACK] = 1e-8
     fill_robust(P, arm, params, tube_cells)
@@ -354,6 +355,16 @@ class IntervalGuard:
         # the last step was certified, or continued a certified plan (guard_kernel)
         self._chained = False
         self._r = np.zeros(L.R_SIZE)
+        # plan steps the last decision spent (guard.search.guard_kernel)
+        self._work = np.zeros(2)
+
+    @property
+    def plan_steps(self) -> tuple:
+        """``(new, backup)``: plan steps (rollout or tube steps) the last decision spent
+        checking new actions, which ``GuardParams.max_plan_steps`` bounds, and checking the
+        backup's own torque, which it does not (0, 0 for a step the search did not make: bad
+        input, recovery). Their sum is the decision's work."""
+        return int(self._work[0]), int(self._work[1])
 
     def warmup(self) -> None:
         """Compile (or load from cache) the numba kernels; no state is changed."""
@@ -367,12 +378,13 @@ class IntervalGuard:
         for timing in (0, 1, 2):
             for chained in (False, True):
                 guard_step(P, q[0], q[1], 0.0, 0.0, r, 0.0, 0.0, False, 0.0, 0.0, 0.0, timing,
-                           chained)
+                           chained, self._work)
                 guard_step(P, self.limits.q_max[0] - 1e-3, q[1], 0.5, 0.0, r, 1e3, 0.0, True,
-                           0.0, 0.0, 0.0, timing, chained)
+                           0.0, 0.0, 0.0, timing, chained, self._work)
                 checked_step(P, q[0], q[1], 0.0, 0.0, q[0], q[1], 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
                              False, 0.0, 0.0, timing, chained, IMPOSSIBLE_POSITION,
-                             IMPOSSIBLE_SPEED, SPEED_TOLERANCE)
+                             IMPOSSIBLE_SPEED, SPEED_TOLERANCE, self._work)
+        self._work[:] = 0.0
         fill_ref(r, q[0], q[1], 0.0, 0.0, 0.0, 0.0, self.dt)
         backup_torque(P, q[0], q[1], 0.0, 0.0)
         recovered(P, q[0], q[1])
@@ -424,7 +436,7 @@ class IntervalGuard:
             t1, t2, mode, boxes, raw1, raw2 = checked_step(
                 self.P, q1, q2, v1, v2, qr1, qr2, dqr1, dqr2, ddqr1, ddqr2, float(tn1),
                 float(tn2), use_tn, *self._last, self.timing, self._chained,
-                IMPOSSIBLE_POSITION, IMPOSSIBLE_SPEED, SPEED_TOLERANCE)
+                IMPOSSIBLE_POSITION, IMPOSSIBLE_SPEED, SPEED_TOLERANCE, self._work)
             if mode >= 0:
                 decide = (time.perf_counter_ns() - t0) * 1e-3
                 self._chained = mode != MODE_FALLBACK or self._chained
@@ -445,6 +457,7 @@ class IntervalGuard:
         """
         use_tn = tau_nom is not None
         tn1, tn2 = tau_nom if use_tn else (0.0, 0.0)
+        self._work[:] = 0.0   # a step the search does not make spends no plan step
         kind, why = "ok", ""
         # the common case in the kernel; the reason is worded only for the others
         if not inputs_ok(self.P, q1, q2, v1, v2, r, float(tn1), float(tn2),
@@ -483,7 +496,7 @@ class IntervalGuard:
         t0 = time.perf_counter_ns()
         t1, t2, mode, boxes, raw1, raw2 = guard_step(self.P, q1, q2, v1, v2, r, tn1, tn2,
                                                      use_tn, shift, *self._last, self.timing,
-                                                     self._chained)
+                                                     self._chained, self._work)
         decide = (time.perf_counter_ns() - t0) * 1e-3
         self._chained = mode != MODE_FALLBACK or self._chained
         self._remember(q1, q2, v1, v2, t1, t2)

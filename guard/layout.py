@@ -50,6 +50,9 @@ PARAM_FIELDS = (
     ("VREST", "speed the backup plan counts as rest [rad/s]"),
     ("HSTEPS", "horizon of the backup plan's rollout [steps]"),
     ("LSITER", "bisection steps of the line search from backup to goal torque"),
+    # The decision's work bound (GuardParams.max_plan_steps): a candidate whose plan would
+    # take the step past it is refused, which is always sound (docs/design.md §4.5).
+    ("PLANCAP", "plan steps one decision may spend on candidates beyond the backup's own (0: no cap)"),
     # 0: accept on the stopping-path certificate of the next state alone (the paper's foil).
     ("ROLLOUT", "1: accept only when the backup plan from the next state is safe"),
     # Robustness of the chain to the plant integrating a little differently (§4.4).
@@ -137,7 +140,7 @@ P_SIZE = len(PARAM_FIELDS)
  P_KP, P_KV, P_OBJ, P_REFINE,
  P_SAMPLES,
  P_MGRID, P_CBRAKE, P_VREST, P_HSTEPS,
- P_LSITER, P_ROLLOUT, P_MSLACK, P_AMAX, P_NCOARSE, P_MI11, P_MI12, P_MI22,
+ P_LSITER, P_PLANCAP, P_ROLLOUT, P_MSLACK, P_AMAX, P_NCOARSE, P_MI11, P_MI12, P_MI22,
  P_ROBUST, P_DG1, P_DG2, P_GRAV, P_XM1, P_XM2, P_XL1, P_XLC1, P_XLC2,
  P_RM1, P_RM2, P_RL1, P_RLC1, P_RLC2, P_RI1, P_RI2, P_DEVPAD,
  P_NQ, P_NDQ, P_KBUF, P_BUF1, P_BUF2, P_VDRIFT1, P_VDRIFT2,

@@ -214,6 +214,9 @@ class GuardParams:
     require_proof: bool = _f(False, None, "1: refuse to build (an error naming the reason) "
                              "when the declared uncertainty admits no tube at this dt, instead "
                              "of running on the worst-case rollout, which is not proven")
+    max_plan_steps: int = _f(0, None, "work bound of one decision: plan steps it may spend on "
+                             "candidates beyond the backup's own check (a candidate whose plan "
+                             "would pass it is refused, which is sound; 0: no bound)")
 
     def __post_init__(self):
         _check_positive(self, ["kp", "eps"])
@@ -225,7 +228,7 @@ class GuardParams:
                 raise ValueError(f"GuardParams.{n} must be >= 0 or None, got {v!r}")
         if not isinstance(self.delay_steps, (int, np.integer)) or not -1 <= self.delay_steps <= 100:
             raise ValueError(f"GuardParams.delay_steps must be an integer in -1..100, got {self.delay_steps!r}")
-        for n in ("max_boxes", "max_cell_depth", "refine_iters"):
+        for n in ("max_boxes", "max_cell_depth", "refine_iters", "max_plan_steps"):
             v = getattr(self, n)
             if not isinstance(v, (int, np.integer)) or v < 0:
                 raise ValueError(f"GuardParams.{n} must be a non-negative integer, got {v!r}")

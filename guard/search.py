@@ -38,7 +38,7 @@ from .dynamics import bias, inverse, mass_matrix, solve2, zoh_step
 from .interval import add, scale
 from .tube import enclose_step, tube_accept, tube_torque
 from .robust import DEVIATION_PAD, model_deviation, noise_shift, strict_shift, worst_step
-from .layout import (P_BUDGET, P_CBRAKE, P_DT, P_EPS, P_KP, P_KV, P_LSITER, P_MGRID, P_MHARD,
+from .layout import (P_BUDGET, P_CBRAKE, P_DT, P_EPS, P_HSTEPS, P_KP, P_KV, P_LSITER, P_MGRID, P_MHARD, P_PLANCAP,
                      P_MSLACK, P_NDQ, P_ROBUST, P_TOK,
                      P_MSTOP, P_NQ, P_NSUB, P_OBJ, P_QMAX, P_QMAX1, P_QMAX2, P_QMIN, P_QMIN1, P_QMIN2,
                      P_REFINE, P_ROLLOUT, P_TMAX, P_TMAX1, P_TMAX2, P_VMAX1, P_VMAX2, P_VREST,
@@ -55,8 +55,9 @@ STRICT_SHIFT = 3.0
 #: What every stage of one guard step shares: the measured state ``q`` [rad], ``dq``
 #: [rad/s], the mass matrix ``M = [[m11, m12], [m12, m22]]`` and bias ``h = C q̇ + G``
 #: [N·m] there, and ``base = h − M q̇/δt``, so that the step torque realizing the next
-#: Euler velocity ``w`` is ``base + M w/δt`` (affine in ``w``).
-Step = namedtuple("Step", "q1 q2 dq1 dq2 m11 m12 m22 h1 h2 base1 base2")
+#: Euler velocity ``w`` is ``base + M w/δt`` (affine in ``w``). ``work``: the plan steps the
+#: step's new actions and its backup's own check have spent (:func:`_accept_counted`).
+Step = namedtuple("Step", "q1 q2 dq1 dq2 m11 m12 m22 h1 h2 base1 base2 work")
 
 
 @njit(cache=True, inline="always")
@@ -65,13 +66,13 @@ def _clip(x, lo, hi):
 
 
 @njit(cache=True, inline="always")
-def step_context(P, q1, q2, dq1, dq2):
-    """The :data:`Step` of a measured state."""
+def step_context(P, q1, q2, dq1, dq2, work):
+    """The :data:`Step` of a measured state; ``work`` (shape (2,)) counts its plan steps."""
     idt = 1.0 / P[P_DT]
     m11, m12, m22 = mass_matrix(P, q2)
     h1, h2 = bias(P, q1, q2, dq1, dq2)
     return Step(q1, q2, dq1, dq2, m11, m12, m22, h1, h2,
-                h1 - (m11 * dq1 + m12 * dq2) * idt, h2 - (m12 * dq1 + m22 * dq2) * idt)
+                h1 - (m11 * dq1 + m12 * dq2) * idt, h2 - (m12 * dq1 + m22 * dq2) * idt, work)
 
 
 @njit(cache=True, inline="always")
@@ -287,6 +288,7 @@ def accept(P, q1, q2, dq1, dq2, t1, t2, xj, bj, timing, strict=1.0):
     ``t`` stays inside and the lagged plan, starting with ``bj`` (the backup torque the
     guard outputs at ``xj``), is safe.
     Foil (``P_ROLLOUT = 0``): the exact step's end state has a certified stopping path.
+    Returns ``(accepted, plan steps spent)``.
 
     A new action (``strict`` 1.0; the backup's own torque: 0.0) must clear the margins by
     ``P_MSLACK`` more than the backup plan's own next torque does: the plan re-planned from
@@ -295,7 +297,7 @@ def accept(P, q1, q2, dq1, dq2, t1, t2, xj, bj, timing, strict=1.0):
     once per literal argument, and this one holds the whole certificate.)
     """
     if P[P_ROLLOUT] == 0.0:
-        return exact_check(P, q1, q2, dq1, dq2, t1, t2) == 1
+        return exact_check(P, q1, q2, dq1, dq2, t1, t2) == 1, 0
     new = strict != 0.0
     sl = P[P_MSLACK] if new else 0.0
     if _tube_on(P):
@@ -306,6 +308,7 @@ def accept(P, q1, q2, dq1, dq2, t1, t2, xj, bj, timing, strict=1.0):
     # further still (strict_shift), so that the next step's re-planned backup (from a
     # measurement one error off a true state the worst-case step bounds) is a milder case.
     ks = STRICT_SHIFT if new else 0.0
+    spent = 0
     # lag 0: the torque applied at once, from the worst true state; lag 1: one step late,
     # from xj, the plan starting with bj. (A loop, not two calls with the constants 0 and 1:
     # numba compiles a function once per literal argument, and the rollout is the largest.)
@@ -320,12 +323,13 @@ def accept(P, q1, q2, dq1, dq2, t1, t2, xj, bj, timing, strict=1.0):
             p1, p2 = bj[0], bj[1]
         ok, n1, n2, w1, w2 = step_inside(P, x1, x2, x3, x4, t1, t2, sl)
         if not ok:
-            return False
+            return False, spent
         n1, n2, w1, w2 = strict_shift(P, x1, x2, x3, x4, t1, t2, n1, n2, w1, w2, ks)
-        safe, _ = rollout(P, n1, n2, w1, w2, lag, p1, p2, sl)
+        safe, n = rollout(P, n1, n2, w1, w2, lag, p1, p2, sl)
+        spent += n
         if not safe:
-            return False
-    return True
+            return False, spent
+    return True, spent
 
 
 @njit(cache=True, inline="always")
@@ -344,7 +348,39 @@ def _backup_at(P, q1, q2, v1, v2):
 
 @njit(cache=True, inline="always")
 def _accept_at(P, s, t1, t2, xj, bj, timing, strict=1.0):
-    return accept(P, s.q1, s.q2, s.dq1, s.dq2, t1, t2, xj, bj, timing, strict)
+    return _accept_counted(P, s, t1, t2, xj, bj, timing, strict)
+
+
+@njit(cache=True)
+def _accept_counted(P, s, t1, t2, xj, bj, timing, strict):
+    """:func:`accept` at the step's state, its plan steps counted: a new action's in
+    ``s.work[0]``, the backup's own torque's (``strict`` 0) in ``s.work[1]``.
+
+    With a work bound (``P_PLANCAP`` > 0) a new action is checked only within what the step
+    has left: the plans' horizon is cut to it (to half of it when both master orderings are
+    checked, one plan each), so a plan that would run past it is refused, and none is
+    checked once it is spent; ``s.work[0]`` never exceeds the bound. Refusing is always
+    sound, and a plan that ends within the cut horizon ends within the full one. The backup's
+    own torque is checked in full, so a chained step still ends on it, certified, when the
+    bound is spent (docs/design.md §4.5).
+    """
+    cap = P[P_PLANCAP]
+    if cap <= 0.0 or strict == 0.0:
+        ok, n = accept(P, s.q1, s.q2, s.dq1, s.dq2, t1, t2, xj, bj, timing, strict)
+        s.work[0 if strict != 0.0 else 1] += n
+        return ok
+    left = cap - s.work[0]
+    if timing == 1:
+        left = 0.5 * left
+    if left < 1.0:
+        return False
+    # the horizon is read by the plans deep inside accept; cut for this check, restored after
+    h = P[P_HSTEPS]
+    P[P_HSTEPS] = min(h, math.floor(left))
+    ok, n = accept(P, s.q1, s.q2, s.dq1, s.dq2, t1, t2, xj, bj, timing, strict)
+    P[P_HSTEPS] = h
+    s.work[0] += n
+    return ok
 
 
 @njit(cache=True)
@@ -673,17 +709,21 @@ def _nominal_passes(P, s, tn1, tn2, tc1, tc2, xj, bj, timing):
 
 
 @njit(cache=True)
-def guard_kernel(P, q1, q2, dq1, dq2, tn1, tn2, qn1, qn2, pu1, pu2, timing, chained=False):
+def guard_kernel(P, q1, q2, dq1, dq2, tn1, tn2, qn1, qn2, pu1, pu2, timing, chained, work):
     """One guard step. ``tn`` is the nominal torque [N·m] (unclipped), ``qn`` the reference
     position at ``t + δt`` [rad] (used by the paper's objective, eq 30), ``pu`` the torque
     the guard output at the previous step [N·m] (what a Jacobi master applies now),
     ``timing`` the master's ordering as far as known: 0 torque applied at once, 2 one step
     late, 1 unknown (certify both); ``chained``: the last step was certified, or continued a
-    certified plan (under a tube the fallback then continues it).
+    certified plan (under a tube the fallback then continues it); ``work`` (shape (2,)): set
+    to the plan steps the decision spent on new actions (``P_PLANCAP`` bounds them) and on
+    the backup's own torque.
 
     Returns ``(tau1, tau2, mode, boxes, w1, w2)``.
     """
-    s = step_context(P, q1, q2, dq1, dq2)
+    work[0] = 0.0
+    work[1] = 0.0
+    s = step_context(P, q1, q2, dq1, dq2, work)
     xj, bj = jacobi_world(P, s, pu1, pu2, timing)
     tc1 = _clip(tn1, -P[P_TMAX1], P[P_TMAX1])
     tc2 = _clip(tn2, -P[P_TMAX2], P[P_TMAX2])
@@ -942,17 +982,18 @@ def _clamped_nominal(P, q1, q2, dq1, dq2, r, tn1, tn2, use_tn, shift):
 
 
 @njit(cache=True)
-def guard_step(P, q1, q2, dq1, dq2, r, tn1, tn2, use_tn, shift, pu1, pu2, timing, chained=False):
+def guard_step(P, q1, q2, dq1, dq2, r, tn1, tn2, use_tn, shift, pu1, pu2, timing, chained, work):
     """Clamp the measurement, form the nominal torque, run :func:`guard_kernel`.
 
     ``r`` holds the reference at t (fields :data:`guard.layout.REF_FIELDS`);
-    ``shift`` [s] extrapolates it when the state was predicted ahead (actuation delay).
+    ``shift`` [s] extrapolates it when the state was predicted ahead (actuation delay);
+    ``work`` as in :func:`guard_kernel`.
     Returns ``(tau1, tau2, mode, boxes, tau1_raw, tau2_raw)``.
     """
     q1, q2, dq1, dq2, tn1, tn2, qn1, qn2 = _clamped_nominal(P, q1, q2, dq1, dq2, r, tn1, tn2,
                                                            use_tn, shift)
     t1, t2, mode, boxes, _, _ = guard_kernel(P, q1, q2, dq1, dq2, tn1, tn2, qn1, qn2,
-                                             pu1, pu2, timing, chained)
+                                             pu1, pu2, timing, chained, work)
     if mode == MODE_NOMINAL:
         return t1, t2, mode, boxes, tn1, tn2
     return t1, t2, mode, boxes, t1, t2
@@ -977,7 +1018,7 @@ def recovery_step(P, q1, q2, dq1, dq2, r, tn1, tn2, use_tn):
         # randomized ±10 % arm whose buffer was 6.2 rad, until it passed a limit by 0.29
         # rad). The joints inside brake.
         return recovery_torque(P, q1, q2, dq1, dq2)
-    s = step_context(P, c1, c2, w1, w2)
+    s = step_context(P, c1, c2, w1, w2, np.zeros(2))
     wt1, wt2 = target_velocity(P, s, tn1, tn2, qn1, qn2)
     # A joint inside aims under its one-joint braking curve. One already faster than that
     # toward a limit can stop only with the other joint's help, which β's plan (the one
@@ -1025,7 +1066,7 @@ def fill_ref(r, q1, q2, dq1, dq2, ddq1, ddq2, dt):
 
 @njit(cache=True)
 def checked_step(P, q1, q2, dq1, dq2, qr1, qr2, dqr1, dqr2, ddqr1, ddqr2, tn1, tn2, use_tn,
-                 pu1, pu2, timing, chained, imp_q, imp_v, v_tol):
+                 pu1, pu2, timing, chained, imp_q, imp_v, v_tol, work):
     """:func:`inputs_ok`, then :func:`guard_step` with no extrapolation, in one call: the
     reference comes as numbers (at t), so a host calling at every period crosses into
     compiled code once. Returns :func:`guard_step`'s tuple, or mode −1 (and nothing done)
@@ -1034,5 +1075,6 @@ def checked_step(P, q1, q2, dq1, dq2, qr1, qr2, dqr1, dqr2, ddqr1, ddqr2, tn1, t
     fill_ref(r, qr1, qr2, dqr1, dqr2, ddqr1, ddqr2, P[P_DT])
     if not inputs_ok(P, q1, q2, dq1, dq2, r, tn1, tn2, imp_q, imp_v, v_tol):
         return 0.0, 0.0, -1, 0, 0.0, 0.0
-    return guard_step(P, q1, q2, dq1, dq2, r, tn1, tn2, use_tn, 0.0, pu1, pu2, timing, chained)
+    return guard_step(P, q1, q2, dq1, dq2, r, tn1, tn2, use_tn, 0.0, pu1, pu2, timing, chained,
+                      work)
 

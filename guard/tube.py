@@ -569,14 +569,15 @@ def _step_then_plan(P, q1, q2, v1, v2, rq1, rq2, rv1, rv2, t1, t2, lag, slack, g
     """The held step of ``t`` from the box around ``(q, v)``, inside the limits, then the
     tube plan from the box it leads to, grown by ``grow`` noise bounds (a new action's
     margin: the next step's measured box then lies in the box certified, so the plan re-made
-    there, with the torque β_r gives at the measurement, tends to pass too)."""
+    there, with the torque β_r gives at the measurement, tends to pass too).
+    Returns ``(safe, plan steps)``."""
     mg = P[P_MGRID] + slack
     ok, n1, n2, w1, w2, R1, R2, S1, S2, lo1, hi1, lo2, hi2 = enclose_step(
         P, q1, q2, v1, v2, rq1, rq2, rv1, rv2, t1, t2)
     if not (ok and lo1 >= P[P_QMIN[0]] + mg and hi1 <= P[P_QMAX[0]] - mg
             and lo2 >= P[P_QMIN[1]] + mg and hi2 <= P[P_QMAX[1]] - mg
             and abs(w1) + S1 <= P[P_VMAX1] and abs(w2) + S2 <= P[P_VMAX2]):
-        return False
+        return False, 0
     # the largest motion over the step, for β_r's one-step-old input after it
     mq1 = abs(n1 - q1) + R1 + rq1
     mq2 = abs(n2 - q2) + R2 + rq2
@@ -586,9 +587,8 @@ def _step_then_plan(P, q1, q2, v1, v2, rq1, rq2, rv1, rv2, t1, t2, lag, slack, g
     R2 += grow * P[P_NQ]
     S1 += grow * P[P_NDQ]
     S2 += grow * P[P_NDQ]
-    safe, _ = tube_plan(P, n1 - R1, n1 + R1, w1 - S1, w1 + S1, n2 - R2, n2 + R2, w2 - S2, w2 + S2,
-                        lag, mq1, mq2, mv1, mv2, slack)
-    return safe
+    return tube_plan(P, n1 - R1, n1 + R1, w1 - S1, w1 + S1, n2 - R2, n2 + R2, w2 - S2, w2 + S2,
+                     lag, mq1, mq2, mv1, mv2, slack)
 
 
 @njit(cache=True)
@@ -596,9 +596,10 @@ def tube_accept(P, q1, q2, v1, v2, t1, t2, xj, timing, slack, grow):
     """Is holding ``t`` certified for every plant of the box and every true state within the
     noise of the measured ``(q, v)``? ``timing`` as in :func:`guard.search.accept`; ``xj``
     holds the centre (0–3) and radii (4–7) of the box the pending torque leads to; ``grow``
-    as in :func:`_step_then_plan`."""
+    as in :func:`_step_then_plan`. Returns ``(certified, plan steps)``."""
     nq = P[P_NQ]
     nv = P[P_NDQ]
+    spent = 0
     # a loop over the two worlds, not two calls with the constants False and True: numba
     # compiles a function once per literal argument, and the plan is the largest
     for k in range(2):
@@ -606,16 +607,18 @@ def tube_accept(P, q1, q2, v1, v2, t1, t2, xj, timing, slack, grow):
         if (not lag and timing == 2) or (lag and timing == 0):
             continue
         if not lag:
-            ok = _step_then_plan(P, q1, q2, v1, v2, nq, nq, nv, nv, t1, t2, lag, slack, grow)
-        else:
+            ok, n = _step_then_plan(P, q1, q2, v1, v2, nq, nq, nv, nv, t1, t2, lag, slack, grow)
+        elif not math.isfinite(xj[4]):
             # a pending step whose enclosure did not close (xj's radii infinite) certifies
             # nothing
-            ok = math.isfinite(xj[4]) and _step_then_plan(
-                P, xj[0], xj[1], xj[2], xj[3], xj[4], xj[5], xj[6], xj[7], t1, t2, lag, slack,
-                grow)
+            ok, n = False, 0
+        else:
+            ok, n = _step_then_plan(P, xj[0], xj[1], xj[2], xj[3], xj[4], xj[5], xj[6], xj[7],
+                                    t1, t2, lag, slack, grow)
+        spent += n
         if not ok:
-            return False
-    return True
+            return False, spent
+    return True, spent
 
 
 # ----------------------------------------------------------------------------- build time

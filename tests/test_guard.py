@@ -352,7 +352,7 @@ def test_branch_and_bound_returns_only_certified_points_that_beat_its_bound(runs
     tried = improved = 0
     for k in steps:
         q1, q2, v1, v2 = tr.q[k][0], tr.q[k][1], tr.dq[k][0], tr.dq[k][1]
-        s = step_context(P, q1, q2, v1, v2)
+        s = step_context(P, q1, q2, v1, v2, np.zeros(2))
         zn = zoh_step(P, q1, q2, v1, v2, tr.tau[k][0], tr.tau[k][1], P[P_DT], int(P[P_NSUB]))
         cq, cv = corrections(P, s, tr.tau[k][0], tr.tau[k][1], zn)
         lo1, hi1, lo2, hi2, nonempty = initial_box(P, s, cq, cv)
@@ -479,3 +479,49 @@ def test_undeclared_noise_recovery_keeps_tracking_without_chatter():
     assert m.excess_rms_rad <= 1e-3
     assert m.chatter <= 30.0
     assert m.max_violation_rad <= 1.2e-3
+
+
+class _Recording:
+    """A guard whose every decision's plan steps are kept (``IntervalGuard.plan_steps``)."""
+
+    def __init__(self, g):
+        self.g, self.work = g, []
+
+    def step(self, state, ref):
+        cmd = self.g.step(state, ref)
+        self.work.append(self.g.plan_steps)
+        return cmd
+
+
+@pytest.mark.parametrize("world", ["exact", "tube"])
+def test_a_work_bound_caps_every_decision_and_every_step_stays_certified(world):
+    """``GuardParams.max_plan_steps``: no decision spends more plan steps on new actions than
+    the bound, the bound binds (the same loop unbounded spends more), and every step is still
+    certified (no mode 2: a chained step ends on the backup's own torque, checked in full)
+    and inside the limits. Paper-low at 1 ms, whose plans run to hundreds of steps."""
+    extra = {} if world == "exact" else {"param_uncertainty": 0.05}
+    ref = PaperReference()
+    q0, dq0, _ = ref(0.0)
+    runs = {}
+    for cap in (0, 150):
+        g = IntervalGuard(PAPER_ARM, PAPER_LOW, 1e-3, GuardParams(max_plan_steps=cap, **extra))
+        assert g.certificate == world
+        rec = _Recording(g)
+        tr = simulate(rec, Plant(PAPER_ARM, PAPER_LOW, q0, dq0), ref, 1e-3, 2.5)
+        runs[cap] = (np.array(rec.work), tr.metrics(), tr)
+    free, bounded = runs[0][0], runs[150][0]
+    assert free[:, 0].max() > 150, "the bound must bind somewhere for the test to mean anything"
+    assert bounded[:, 0].max() <= 150
+    m, tr = runs[150][1], runs[150][2]
+    assert m.max_violation_rad == 0.0 and m.violation_steps == 0
+    assert np.all(np.abs(tr.tau[:-1]) <= np.array(PAPER_LOW.tau_max) * (1 + 1e-12))
+    if world == "exact":
+        assert m.fallbacks == 0, "every applied torque must be certified"
+    # (under a tube a mode-2 step is β_r continuing the plan the last certified step
+    # covered, which the bound leaves as it is)
+
+
+def test_a_work_bound_is_checked():
+    for bad in (-1, 1.5, "10"):
+        with pytest.raises(ValueError, match="max_plan_steps"):
+            GuardParams(max_plan_steps=bad)

@@ -137,7 +137,7 @@ def test_paper_numbers_are_written_once():
 #: The kernels whose compile takes seconds (docs/design.md §10): numba compiles a function
 #: once per literal argument and once per omitted default, so their callers inside ``guard``
 #: pass every argument, and none as an int or bool literal.
-_HEAVY_KERNELS = ("rollout", "accept", "_accept_at", "tube_accept", "_step_then_plan",
+_HEAVY_KERNELS = ("rollout", "accept", "_accept_at", "_accept_counted", "tube_accept", "_step_then_plan",
                   "tube_plan", "plan_step", "tube_map", "rescheduled", "_coordinate_push")
 
 
