@@ -591,6 +591,52 @@ def _section_tube_coverage(page: _Page, cov: dict | None) -> None:
               "sampled, not proven.")
 
 
+def _pcts(d: dict) -> str:
+    return f"{d['p50']:g} / {d['p99']:g} / {d['max']:g}"
+
+
+def _section_latency(page: _Page, lat: dict | None) -> None:
+    """``latency.json`` (``benchmarks/latency.py``): start-up, the Python API beside a bare
+    OSQP solve, ``ArmGuard.fmu`` at every δt, and the work bound's trade-off, all measured
+    side by side in one run."""
+    if not lat:
+        return
+    page.heading(2, "Latency (one run, side by side)")
+    page.para(
+        f"Written by `benchmarks/latency.py` at commit {lat.get('commit', '?')}; times in µs as "
+        f"p50 / p99 / max. Start-up: {lat['startup_cold_s']:.0f} s with an empty numba cache "
+        f"(compile), {lat['startup_cached_s']:.1f} s cached; `ArmGuard.fmu` instantiated with "
+        f"an empty cache home {lat['fmu_cold_start_s']:.1f} s (its kernels ship compiled). "
+        "A 5 s co-simulation through the three FMUs: "
+        + ", ".join(f"{k.split(' ')[0]} {min(v):.2f}–{max(v):.2f} s" for k, v in
+                    lat["fmu_paper_high"].items() if k.endswith("wall [s]")) + ".")
+    page.heading(3, "Python API, paper-high and paper-low at 1 ms")
+    page.grid([{"method": k, "step() [µs]": _pcts(v["step"]) if "step" in v else "",
+                "decision [µs]": _pcts(v["decision"])} for k, v in lat["python_api_1ms"].items()])
+    page.heading(3, "ArmGuard.fmu in fmpy, paper-high")
+    bkey = next((k for k in next(iter(lat["fmu_paper_high"].values())) if k.endswith(" doStep")
+                 and k.startswith("max_plan_steps")), None)
+    page.grid([{"δt": k, "doStep [µs]": _pcts(v["doStep"]),
+                "first doStep [µs]": ", ".join(f"{u:g}" for u in v["first_us"]),
+                "p50 overhead over the kernel [µs]": ", ".join(f"{u:g}" for u in v["p50_overhead_us"]),
+                "defaults: doStep [µs]": _pcts(v["defaults_doStep"]),
+                **({f"{bkey} [µs]": _pcts(v[bkey])} if bkey else {})}
+               for k, v in lat["fmu_paper_high"].items() if isinstance(v, dict)])
+    wb = lat.get("work_bound_1ms")
+    if wb:
+        page.heading(3, "The work bound (GuardParams.max_plan_steps) at 1 ms")
+        page.para("Plant = model; 0 is the unbounded guard (the default). A bound refuses the "
+                  "new actions whose plans would take the decision past it, which is sound; "
+                  "what it costs is tracking (docs/design.md §4.5).")
+        page.grid([{"scenario": sc, "bound": b, "certificate": r["certificate"],
+                    "max viol [rad]": f"{r['max_violation_rad']:.1e}",
+                    "excess RMS [rad]": f"{r['excess_rms_rad']:.3e}",
+                    "flips/s": r["torque_flips_per_s"], "mode 2": r["fallbacks"],
+                    "decision [µs]": _pcts(r["decision"]),
+                    "plan steps": _pcts(r["plan_steps"])}
+                   for sc, rows in wb.items() for b, r in rows.items()])
+
+
 def build_report(out: Path = Path("reports"), valid_zone: bool = True) -> list[Path]:
     """Write ``index.html`` and ``README.md`` (and the figures) into ``out``."""
     out = Path(out)
@@ -613,6 +659,7 @@ def build_report(out: Path = Path("reports"), valid_zone: bool = True) -> list[P
         page.bullets([_safety_line(e) for e in safety])
     _section_robust(page, _read_json(out / "robust.json", None), safety)
     _section_tube_coverage(page, _read_json(out / "tube_coverage.json", None))
+    _section_latency(page, _read_json(out / "latency.json", None))
     _section_tables(page, recs)
     if vz_counts:
         page.heading(2, "Valid zone: certificate vs sampling")

@@ -15,6 +15,11 @@ run on this machine.
    same with every parameter left at its default (the guard built for 1 ms meets the
    host's step in its first ``doStep``).
 4. The 5 s paper co-simulation through the three FMUs: wall time of the loop.
+5. The work bound (``GuardParams.max_plan_steps``), paper-high and paper-low at 1 ms, the
+   exact model and ±10 % declared (plant = model): per bound the decision time, the plan
+   steps a decision spent and what the bound costs in tracking (excess RMS, torque flips,
+   fallback steps), the unbounded guard first. The Python API and the FMU rows above are
+   the default guard (no bound) unless named ``interval (max_plan_steps=N)``.
 """
 from __future__ import annotations
 
@@ -71,14 +76,18 @@ def python_api(repeat: int) -> dict:
     from guard.sim import Plant, simulate
 
     out = {}
-    for method in ("interval", "qp-direct", "qp", "none"):
+    bound = {"max_plan_steps": BOUND}
+    for label, method, opts in (("interval", "interval", None),
+                                (f"interval (max_plan_steps={BOUND})", "interval", bound),
+                                ("qp-direct", "qp-direct", None), ("qp", "qp", None),
+                                ("none", "none", None)):
         step, dec = [], []
         for _ in range(repeat if method != "qp" else 1):
             for name in ("paper-high", "paper-low"):
-                tr = run(get_scenario(name, 1e-3), method).trace
+                tr = run(get_scenario(name, 1e-3), method, options=opts).trace
                 step.append(tr.step_us)
                 dec.append(tr.decide_us)
-        out[method] = {"step": pct(np.concatenate(step)), "decision": pct(np.concatenate(dec))}
+        out[label] = {"step": pct(np.concatenate(step)), "decision": pct(np.concatenate(dec))}
     solve_us = []
     for name in ("paper-high", "paper-low"):
         sc = get_scenario(name, 1e-3)
@@ -96,13 +105,69 @@ def python_api(repeat: int) -> dict:
     return out
 
 
-def twin_kernel(sc):
+#: The work bound the Python API and FMU rows name: on both paper scenarios at 1 ms it
+#: leaves the tracking as it is (section 5 measures the trade-off).
+BOUND = 600
+#: Bounds of section 5, the unbounded guard (0) first.
+BOUNDS = (0, 2000, 1000, 600, 300)
+ROBUST_BOUNDS = (0, 2000, 1000)
+
+
+class _Counting:
+    """The guard, each decision's plan steps kept (``IntervalGuard.plan_steps``)."""
+
+    def __init__(self, g):
+        self.g, self.work = g, []
+
+    def step(self, state, ref):
+        cmd = self.g.step(state, ref)
+        self.work.append(sum(self.g.plan_steps))
+        return cmd
+
+
+def work_bound() -> dict:
+    """Section 5: ``{"<scenario> <declared>": {bound: row}}``."""
+    import warnings
+
+    from bench.scenarios import get_scenario
+    from guard import GuardParams, IntervalGuard
+    from guard.sim import Plant, simulate
+
+    out = {}
+    for declared, kw, bounds in (("exact", {}, BOUNDS),
+                                 ("±10 %", {"param_uncertainty": 0.1}, ROBUST_BOUNDS)):
+        for name in ("paper-high", "paper-low"):
+            sc = get_scenario(name, 1e-3)
+            rows = {}
+            for cap in bounds:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")   # no tube: said by the certificate row
+                    g = IntervalGuard(sc.model, sc.limits, sc.dt,
+                                      GuardParams(max_plan_steps=cap, **kw))
+                g.warmup()
+                c = _Counting(g)
+                tr = simulate(c, Plant(sc.arm, sc.limits, sc.q0, sc.dq0), sc.reference, sc.dt,
+                              sc.t_end)
+                m = tr.metrics()
+                w = np.array(c.work, float)
+                rows[str(cap)] = {"certificate": g.certificate, "decision": pct(tr.decide_us),
+                                  "plan_steps": pct(w),
+                                  "excess_rms_rad": float(m.excess_rms_rad),
+                                  "max_violation_rad": float(m.max_violation_rad),
+                                  "fallbacks": int(m.fallbacks),
+                                  "torque_flips_per_s": round(float(m.chatter), 1)}
+                print(f"work bound {name} {declared} {cap}: {rows[str(cap)]}", file=sys.stderr)
+            out[f"{name} {declared}"] = rows
+    return out
+
+
+def twin_kernel(sc, options=None):
     """A guard twin of the FMU's (same model, limits, δt, defaults) and the ``twin`` callback
     of :func:`fmu_src.master.run_fmus` that feeds it the FMU's inputs after each ``doStep``
     and returns its decision time [µs]; the torques it answered are kept in ``.tau`` (they
     must be the FMU's: the same decision was timed)."""
-    from guard import IntervalGuard
-    g = IntervalGuard(sc.model, sc.limits, sc.dt)
+    from guard import GuardParams, IntervalGuard
+    g = IntervalGuard(sc.model, sc.limits, sc.dt, GuardParams(**(options or {})))
     g.warmup()
     taus = []
 
@@ -127,7 +192,7 @@ def through_fmu(repeat: int = 3) -> dict:
     out = {}
     for dt in (0.001, 0.002, 0.005, 0.01, 0.02):
         sc = get_scenario("paper-high", dt)
-        fm, kn, df, ov = [], [], [], []
+        fm, kn, df, ov, bd = [], [], [], [], []
         for _ in range(repeat):
             twin = twin_kernel(sc)
             tr = run_fmus(sc, twin=twin)
@@ -135,6 +200,7 @@ def through_fmu(repeat: int = 3) -> dict:
                 raise AssertionError(f"δt = {dt}: the twin guard answered other torques")
             fm.append(tr.step_us)
             ov.append(tr.step_us - tr.decide_us)
+            bd.append(run_fmus(sc, {"max_plan_steps": BOUND}).step_us)
             kn.append(run(sc, "interval").trace.decide_us)
             # a host that sets no parameter: the guard is built for the default 1 ms and
             # meets the step it is driven at in its first doStep
@@ -145,7 +211,10 @@ def through_fmu(repeat: int = 3) -> dict:
                                    "overhead": pct(np.concatenate(ov)),
                                    "p50_overhead_us": [round(float(np.median(u)), 1) for u in ov],
                                    "defaults_doStep": pct(np.concatenate(df)),
-                                   "defaults_first_us": [round(float(u[0]), 1) for u in df]}
+                                   "defaults_first_us": [round(float(u[0]), 1) for u in df],
+                                   f"max_plan_steps={BOUND} doStep": pct(np.concatenate(bd)),
+                                   f"max_plan_steps={BOUND} first_us":
+                                       [round(float(u[0]), 1) for u in bd]}
     for name in ("paper-high", "paper-low"):
         walls = []
         for _ in range(repeat):
@@ -163,7 +232,8 @@ def main() -> int:
     ap.add_argument("--repeat", type=int, default=3, help="runs per method and scenario")
     ap.add_argument("--json", default=None, help="write the results here too")
     a = ap.parse_args()
-    res = {}
+    from benchmarks.safety import _commit
+    res = {"commit": _commit()}
     with tempfile.TemporaryDirectory() as d:
         res["startup_cold_s"] = round(startup(d), 3)      # empty cache: compile
         res["startup_cached_s"] = round(startup(d), 3)    # cache written by the run before
@@ -174,6 +244,7 @@ def main() -> int:
     res["ratio_p99_over_interval_decision"] = {
         m: round(v["decision"]["p99"] / g["decision"]["p99"], 2) for m, v in api.items()}
     res["fmu_paper_high"] = through_fmu(a.repeat)
+    res["work_bound_1ms"] = work_bound()
     print(json.dumps(res, indent=1))
     if a.json:
         Path(a.json).write_text(json.dumps(res, indent=1))

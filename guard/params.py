@@ -167,6 +167,11 @@ class GuardParams:
         Refuse to build, with an error that gives the reason, when the declared uncertainty
         admits no tube at this δt (the guard would otherwise run on the worst-case rollout,
         which is not proven; docs/design.md §11).
+    max_plan_steps : int
+        Work bound of one decision [plan steps]: new actions whose plans would take it past
+        this are refused (sound: refusing only), the backup's own torque is checked in full
+        and ends the step when it is spent; 0 (default): no bound. Costs tracking once it is
+        shorter than the plans the nominal torque needs (docs/design.md §4.5).
     m1_min, m1_max, m2_min, m2_max, l1_min, l1_max, l2_min, l2_max, lc1_min, lc1_max, \
     lc2_min, lc2_max, I1_min, I1_max, I2_min, I2_max : float or None
         Absolute bounds on one parameter [kg, m, kg·m²], replacing the relative one at that

@@ -716,13 +716,10 @@ def guard_kernel(P, q1, q2, dq1, dq2, tn1, tn2, qn1, qn2, pu1, pu2, timing, chai
     ``timing`` the master's ordering as far as known: 0 torque applied at once, 2 one step
     late, 1 unknown (certify both); ``chained``: the last step was certified, or continued a
     certified plan (under a tube the fallback then continues it); ``work`` (shape (2,)): set
-    to the plan steps the decision spent on new actions (``P_PLANCAP`` bounds them) and on
-    the backup's own torque.
-
+    to the plan steps spent on new actions (``P_PLANCAP`` bounds them) and on the backup.
     Returns ``(tau1, tau2, mode, boxes, w1, w2)``.
     """
-    work[0] = 0.0
-    work[1] = 0.0
+    work[:] = 0.0
     s = step_context(P, q1, q2, dq1, dq2, work)
     xj, bj = jacobi_world(P, s, pu1, pu2, timing)
     tc1 = _clip(tn1, -P[P_TMAX1], P[P_TMAX1])

@@ -80,6 +80,18 @@ def test_fmpy_master_matches_python_runner(fmu_dir, name, dt):
     assert tf.metrics().max_violation_rad == 0.0
 
 
+def test_the_work_bound_reaches_the_guard_inside_the_fmu(fmu_dir):
+    """``max_plan_steps`` as an FMU parameter: the same torques as the Python guard with the
+    same bound, and not those of the unbounded one (300 binds on paper-low at 1 ms)."""
+    sc = get_scenario("paper-low", 1e-3)
+    bound = {"max_plan_steps": 300}
+    tf = run_fmus(sc, bound, fmu_dir=fmu_dir)
+    tp = run(sc, "interval", options=bound).trace
+    assert np.max(np.abs(tf.tau[:-1] - tp.tau[:-1])) <= 1e-9
+    assert np.max(np.abs(tp.tau[:-1] - run(sc, "interval").trace.tau[:-1])) > 1e-3
+    assert tf.metrics().max_violation_rad == 0.0
+
+
 @pytest.mark.parametrize("how", ["option", "environment"])
 def test_cli_simulate_via_fmu_writes_the_same_trace(fmu_dir, tmp_path, monkeypatch, how):
     from bench.cli import main as cli
@@ -260,6 +272,7 @@ def test_bad_inputs_log_a_warning_and_give_mode_3(fmu_dir, inputs, why, mode):
 
 @pytest.mark.parametrize("pars", [{"m1": -1.0}, {"l2": 0.0}, {"tau1_max": 0.0}, {"kp": -5.0},
                                   {"eps": 0.0}, {"I1": math.nan}, {"q1_min": 3.0},
+                                  {"max_plan_steps": -1},
                                   # a box with no tube, and a proof required
                                   {"param_uncertainty": 0.3, "require_proof": True}])
 def test_bad_parameters_fail_initialization_with_an_error_status(fmu_dir, pars):
