@@ -1,0 +1,94 @@
+"""The work bound (``GuardParams.max_plan_steps``) on randomized scenarios: what it costs in
+tracking and what it saves in the slowest decision, each scenario run with and without it
+(a script, not a timed test; docs/design.md §4.5).
+
+    python benchmarks/work_bound.py [--n 200 --seed 250 --bound 600 --jobs 2]
+
+Every scenario of ``bench.randomized`` (δt 1-20 ms, both master orderings, the exact model)
+runs twice, the guard unbounded and bounded. Written to ``reports/work_bound.json``: per run
+the violations and mode-2 steps of each, the excess RMS of each, the decision's p99 and max
+[µs] and the plan steps of the slowest decision; and a summary (violations, runs whose
+bounded excess is more than 1.1× and 2× the unbounded one, the largest ratio, the slowest
+decisions).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+
+def _one(args) -> dict:
+    """Both runs of one scenario table."""
+    import scipy.linalg  # noqa: F401 - loaded before numba (see fmu_src/armguard_fmu.py)
+
+    from bench.runner import run
+    from bench.scenarios import scenario_from_entry
+    name, entry, bound = args
+    sc = scenario_from_entry(name, entry)
+    row = {"scenario": name, "dt": sc.dt, "master": sc.master}
+    for label, opts in (("free", None), ("bounded", {"max_plan_steps": bound})):
+        tr = run(sc, "interval", options=opts).trace
+        m = tr.metrics()
+        d = tr.decide_us[np.isfinite(tr.decide_us)]
+        row[label] = {"max_violation_rad": float(m.max_violation_rad),
+                      "fallbacks": int(m.fallbacks), "excess_rms_rad": float(m.excess_rms_rad),
+                      "decision_p99_us": float(np.percentile(d, 99)),
+                      "decision_max_us": float(d.max())}
+    return row
+
+
+def summarize(rows: list, bound: int) -> dict:
+    """Counts over the runs (excess ratios only where the unbounded excess is above 1e-7 rad,
+    below which both track to the integration's noise)."""
+    def ratio(r):
+        f, b = r["free"]["excess_rms_rad"], r["bounded"]["excess_rms_rad"]
+        return b / f if f > 1e-7 else (1.0 if b <= 1e-7 else np.inf)
+    ratios = np.array([ratio(r) for r in rows])
+    return {"bound": bound, "runs": len(rows),
+            "violations": {k: sum(r[k]["max_violation_rad"] > 0 for r in rows)
+                           for k in ("free", "bounded")},
+            "fallback_steps": {k: sum(r[k]["fallbacks"] for r in rows) for k in ("free", "bounded")},
+            "excess_ratio_over_1.1": int(np.sum(ratios > 1.1)),
+            "excess_ratio_over_2": int(np.sum(ratios > 2.0)),
+            "excess_ratio_max": float(ratios.max()),
+            "decision_max_us": {k: max(r[k]["decision_max_us"] for r in rows)
+                                for k in ("free", "bounded")},
+            "decision_p99_us_median": {k: float(np.median([r[k]["decision_p99_us"] for r in rows]))
+                                       for k in ("free", "bounded")}}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--n", type=int, default=200, help="scenarios")
+    ap.add_argument("--seed", type=int, default=250)
+    ap.add_argument("--bound", type=int, default=600, help="max_plan_steps of the bounded runs")
+    ap.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
+    ap.add_argument("--out", default=str(ROOT / "reports" / "work_bound.json"))
+    a = ap.parse_args()
+    if a.n < 1 or a.bound < 1 or a.jobs < 1:
+        ap.error("--n, --bound and --jobs must be >= 1")
+    from tqdm import tqdm
+
+    from bench.randomized import random_entries
+    from benchmarks.safety import _commit
+    entries = random_entries(a.n, a.seed, masters=("gauss-seidel", "jacobi"))
+    tasks = [(k, e, a.bound) for k, e in entries.items()]
+    with ProcessPoolExecutor(a.jobs) as ex:
+        rows = list(tqdm(ex.map(_one, tasks), total=len(tasks), desc="work bound", unit="scenario"))
+    out = {"commit": _commit(), "seed": a.seed, "summary": summarize(rows, a.bound), "runs": rows}
+    Path(a.out).write_text(json.dumps(out, indent=1))
+    print(json.dumps(out["summary"], indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
