@@ -9,7 +9,7 @@ from guard.sim import Plant, Trace, simulate
 from .methods import make_method
 from .scenarios import Scenario
 
-__all__ = ["RunResult", "run", "build", "method_options"]
+__all__ = ["RunResult", "WorkRecorder", "run", "build", "method_options"]
 
 
 @dataclass(frozen=True)
@@ -27,6 +27,25 @@ class RunResult:
         """A flat record for results.json/csv (docs/design.md §8 names plus keys)."""
         return {"scenario": self.scenario.name, "guard": self.method, "dt": self.scenario.dt,
                 "via": self.via, **self.metrics.as_dict(), "certificate": self.certificate}
+
+
+class WorkRecorder:
+    """An interval guard whose every decision's plan steps are kept: ``work`` [steps], one
+    ``(new, backup)`` pair per step (:attr:`guard.IntervalGuard.plan_steps`), the
+    deterministic measure of a decision's work that wall time on a shared machine is not.
+    Steps like the guard it wraps (``run(..., ctrl=WorkRecorder(g))``)."""
+
+    def __init__(self, guard):
+        self.guard, self.work = guard, []
+        self.certificate = guard.certificate
+
+    def warmup(self) -> None:
+        self.guard.warmup()
+
+    def step(self, state, ref):
+        cmd = self.guard.step(state, ref)
+        self.work.append(self.guard.plan_steps)
+        return cmd
 
 
 def method_options(scenario: Scenario, method: str, options: dict | None) -> dict:

@@ -113,22 +113,11 @@ BOUNDS = (0, 2000, 1000, 600, 300)
 ROBUST_BOUNDS = (0, 2000, 1000)
 
 
-class _Counting:
-    """The guard, each decision's plan steps kept (``IntervalGuard.plan_steps``)."""
-
-    def __init__(self, g):
-        self.g, self.work = g, []
-
-    def step(self, state, ref):
-        cmd = self.g.step(state, ref)
-        self.work.append(sum(self.g.plan_steps))
-        return cmd
-
-
 def work_bound() -> dict:
     """Section 5: ``{"<scenario> <declared>": {bound: row}}``."""
     import warnings
 
+    from bench.runner import WorkRecorder
     from bench.scenarios import get_scenario
     from guard import GuardParams, IntervalGuard
     from guard.sim import Plant, simulate
@@ -145,11 +134,11 @@ def work_bound() -> dict:
                     g = IntervalGuard(sc.model, sc.limits, sc.dt,
                                       GuardParams(max_plan_steps=cap, **kw))
                 g.warmup()
-                c = _Counting(g)
+                c = WorkRecorder(g)
                 tr = simulate(c, Plant(sc.arm, sc.limits, sc.q0, sc.dq0), sc.reference, sc.dt,
                               sc.t_end)
                 m = tr.metrics()
-                w = np.array(c.work, float)
+                w = np.array(c.work, float).sum(axis=1)
                 rows[str(cap)] = {"certificate": g.certificate, "decision": pct(tr.decide_us),
                                   "plan_steps": pct(w),
                                   "excess_rms_rad": float(m.excess_rms_rad),

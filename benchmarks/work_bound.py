@@ -7,9 +7,10 @@ tracking and what it saves in the slowest decision, each scenario run with and w
 Every scenario of ``bench.randomized`` (δt 1-20 ms, both master orderings, the exact model)
 runs twice, the guard unbounded and bounded. Written to ``reports/work_bound.json``: per run
 the violations and mode-2 steps of each, the excess RMS of each, the decision's p99 and max
-[µs] and the plan steps of the slowest decision; and a summary (violations, runs whose
-bounded excess is more than 1.1× and 2× the unbounded one, the largest ratio, the slowest
-decisions).
+[µs] and the most plan steps a decision spent (on new actions, and in all); and a summary
+(violations, runs whose bounded excess is more than 1.1× and 2× the unbounded one, the
+largest ratio, the slowest decisions). The plan steps are the deterministic measure of a
+decision's work; the wall times include whatever else the machine ran.
 """
 from __future__ import annotations
 
@@ -30,19 +31,23 @@ def _one(args) -> dict:
     """Both runs of one scenario table."""
     import scipy.linalg  # noqa: F401 - loaded before numba (see fmu_src/armguard_fmu.py)
 
-    from bench.runner import run
+    from bench.runner import WorkRecorder, build, run
     from bench.scenarios import scenario_from_entry
     name, entry, bound = args
     sc = scenario_from_entry(name, entry)
     row = {"scenario": name, "dt": sc.dt, "master": sc.master}
     for label, opts in (("free", None), ("bounded", {"max_plan_steps": bound})):
-        tr = run(sc, "interval", options=opts).trace
+        rec = WorkRecorder(build(sc, "interval", opts))
+        tr = run(sc, "interval", ctrl=rec).trace
         m = tr.metrics()
         d = tr.decide_us[np.isfinite(tr.decide_us)]
+        w = np.array(rec.work)
         row[label] = {"max_violation_rad": float(m.max_violation_rad),
                       "fallbacks": int(m.fallbacks), "excess_rms_rad": float(m.excess_rms_rad),
                       "decision_p99_us": float(np.percentile(d, 99)),
-                      "decision_max_us": float(d.max())}
+                      "decision_max_us": float(d.max()),
+                      "new_plan_steps_max": int(w[:, 0].max()),
+                      "plan_steps_max": int(w.sum(axis=1).max())}
     return row
 
 
@@ -62,6 +67,11 @@ def summarize(rows: list, bound: int) -> dict:
             "excess_ratio_max": float(ratios.max()),
             "decision_max_us": {k: max(r[k]["decision_max_us"] for r in rows)
                                 for k in ("free", "bounded")},
+            # deterministic, unlike the wall times on a shared machine
+            "new_plan_steps_max": {k: max(r[k]["new_plan_steps_max"] for r in rows)
+                                   for k in ("free", "bounded")},
+            "plan_steps_max": {k: max(r[k]["plan_steps_max"] for r in rows)
+                               for k in ("free", "bounded")},
             "decision_p99_us_median": {k: float(np.median([r[k]["decision_p99_us"] for r in rows]))
                                        for k in ("free", "bounded")}}
 

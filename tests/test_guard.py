@@ -5,6 +5,7 @@ import math
 import numpy as np
 import pytest
 
+from bench.runner import WorkRecorder
 from guard import (PAPER_ARM, PAPER_HIGH, PAPER_LOW, Command, GuardParams, IntervalGuard, Mode,
                    Reference, State)
 from guard.reference import PaperReference
@@ -481,18 +482,6 @@ def test_undeclared_noise_recovery_keeps_tracking_without_chatter():
     assert m.max_violation_rad <= 1.2e-3
 
 
-class _Recording:
-    """A guard whose every decision's plan steps are kept (``IntervalGuard.plan_steps``)."""
-
-    def __init__(self, g):
-        self.g, self.work = g, []
-
-    def step(self, state, ref):
-        cmd = self.g.step(state, ref)
-        self.work.append(self.g.plan_steps)
-        return cmd
-
-
 @pytest.mark.parametrize("world", ["exact", "tube"])
 def test_a_work_bound_caps_every_decision_and_every_step_stays_certified(world):
     """``GuardParams.max_plan_steps``: no decision spends more plan steps on new actions than
@@ -506,7 +495,7 @@ def test_a_work_bound_caps_every_decision_and_every_step_stays_certified(world):
     for cap in (0, 150):
         g = IntervalGuard(PAPER_ARM, PAPER_LOW, 1e-3, GuardParams(max_plan_steps=cap, **extra))
         assert g.certificate == world
-        rec = _Recording(g)
+        rec = WorkRecorder(g)
         tr = simulate(rec, Plant(PAPER_ARM, PAPER_LOW, q0, dq0), ref, 1e-3, 2.5)
         runs[cap] = (np.array(rec.work), tr.metrics(), tr)
     free, bounded = runs[0][0], runs[150][0]
