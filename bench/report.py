@@ -598,10 +598,11 @@ def _pcts(d: dict) -> str:
     return f"{d['p50']:g} / {d['p99']:g} / {d['max']:g}"
 
 
-def _section_latency(page: _Page, lat: dict | None) -> None:
+def _section_latency(page: _Page, lat: dict | None, wb: dict | None = None) -> None:
     """``latency.json`` (``benchmarks/latency.py``): start-up, the Python API beside a bare
     OSQP solve, ``ArmGuard.fmu`` at every δt, and the work bound's trade-off, all measured
-    side by side in one run."""
+    side by side in one run; ``work_bound.json`` (``benchmarks/work_bound.py``): the bound
+    on randomized scenarios."""
     if not lat:
         return
     page.heading(2, "Latency (one run, side by side)")
@@ -625,7 +626,7 @@ def _section_latency(page: _Page, lat: dict | None) -> None:
                 "defaults: doStep [µs]": _pcts(v["defaults_doStep"]),
                 **({f"{bkey} [µs]": _pcts(v[bkey])} if bkey else {})}
                for k, v in lat["fmu_paper_high"].items() if isinstance(v, dict)])
-    wb = lat.get("work_bound_1ms")
+    wb_random, wb = wb, lat.get("work_bound_1ms")
     if wb:
         page.heading(3, "The work bound (GuardParams.max_plan_steps) at 1 ms")
         page.para("Plant = model; 0 is the unbounded guard (the default). A bound refuses the "
@@ -638,6 +639,19 @@ def _section_latency(page: _Page, lat: dict | None) -> None:
                     "decision [µs]": _pcts(r["decision"]),
                     "plan steps": _pcts(r["plan_steps"])}
                    for sc, rows in wb.items() for b, r in rows.items()])
+    if wb_random:
+        s = wb_random["summary"]
+        page.para(
+            f"On {s['runs']} randomized scenarios (`benchmarks/work_bound.py`, seed "
+            f"{wb_random['seed']}, commit {wb_random['commit']}; δt 1–20 ms, both orderings, "
+            f"the exact model), each run with and without a bound of {s['bound']}: violations "
+            f"{s['violations']['free']} and {s['violations']['bounded']}, mode-2 steps "
+            f"{s['fallback_steps']['free']} and {s['fallback_steps']['bounded']}; the most plan "
+            f"steps one decision spent on new actions {s['new_plan_steps_max']['free']} and "
+            f"{s['new_plan_steps_max']['bounded']} ({s['plan_steps_max']['free']} and "
+            f"{s['plan_steps_max']['bounded']} with the backup's own check); the bounded excess "
+            f"RMS above 1.1× the unbounded one on {s['excess_ratio_over_1.1']} runs, above 2× "
+            f"on {s['excess_ratio_over_2']}.")
 
 
 def build_report(out: Path = Path("reports"), valid_zone: bool = True) -> list[Path]:
@@ -662,7 +676,8 @@ def build_report(out: Path = Path("reports"), valid_zone: bool = True) -> list[P
         page.bullets([_safety_line(e) for e in safety])
     _section_robust(page, _read_json(out / "robust.json", None), safety)
     _section_tube_coverage(page, _read_json(out / "tube_coverage.json", None))
-    _section_latency(page, _read_json(out / "latency.json", None))
+    _section_latency(page, _read_json(out / "latency.json", None),
+                     _read_json(out / "work_bound.json", None))
     _section_tables(page, recs)
     if vz_counts:
         page.heading(2, "Valid zone: certificate vs sampling")
