@@ -319,6 +319,8 @@ class IntervalGuard:
             if params.require_proof:
                 raise ValueError(f"require_proof: {self.unproven_message()}")
             warnings.warn(self.unproven_message(), stacklevel=2)
+        # the plans' horizon, which a work bound cuts inside a check (guard.search)
+        self._horizon = float(P[L.P_HSTEPS])
         self.margin = float(P[L.P_MHARD])
         self.stop_margin = float(P[L.P_MSTOP])
         self.reset()
@@ -363,7 +365,8 @@ class IntervalGuard:
         """``(new, backup)``: plan steps (rollout or tube steps) the last decision spent
         checking new actions, which ``GuardParams.max_plan_steps`` bounds, and checking the
         backup's own torque, which it does not (0, 0 for a step the search did not make: bad
-        input, recovery). Their sum is the decision's work."""
+        input, recovery). The rest of a decision's work (the branch-and-bound's interval
+        boxes, a fallback's ranking of plans) is not counted."""
         return int(self._work[0]), int(self._work[1])
 
     def warmup(self) -> None:
@@ -389,8 +392,8 @@ class IntervalGuard:
         backup_torque(P, q[0], q[1], 0.0, 0.0)
         recovered(P, q[0], q[1])
         recovery_torque(P, q[0], q[1], 0.0, 0.0)
-        recovery_step(P, q[0], q[1], 0.0, 0.0, r, 0.0, 0.0, False)
-        recovery_step(P, q[0], q[1], 0.0, 0.0, r, 0.0, 0.0, True)
+        recovery_step(P, q[0], q[1], 0.0, 0.0, r, 0.0, 0.0, False, self._work)
+        recovery_step(P, q[0], q[1], 0.0, 0.0, r, 0.0, 0.0, True, self._work)
         zoh_step(P, q[0], q[1], 0.0, 0.0, 0.0, 0.0, self.dt, int(P[L.P_NSUB]))
         a = forward(P, q[0], q[1], 0.0, 0.0, 0.0, 0.0)
         model_deviation(P, q[0], q[1], 0.0, 0.0, *a)
@@ -433,10 +436,14 @@ class IntervalGuard:
         if not (self._recovering or self._pending or self.timing == 1):
             tn1, tn2 = tau_nom if use_tn else (0.0, 0.0)
             t0 = time.perf_counter_ns()
-            t1, t2, mode, boxes, raw1, raw2 = checked_step(
-                self.P, q1, q2, v1, v2, qr1, qr2, dqr1, dqr2, ddqr1, ddqr2, float(tn1),
-                float(tn2), use_tn, *self._last, self.timing, self._chained,
-                IMPOSSIBLE_POSITION, IMPOSSIBLE_SPEED, SPEED_TOLERANCE, self._work)
+            try:
+                t1, t2, mode, boxes, raw1, raw2 = checked_step(
+                    self.P, q1, q2, v1, v2, qr1, qr2, dqr1, dqr2, ddqr1, ddqr2, float(tn1),
+                    float(tn2), use_tn, *self._last, self.timing, self._chained,
+                    IMPOSSIBLE_POSITION, IMPOSSIBLE_SPEED, SPEED_TOLERANCE, self._work)
+            except BaseException:
+                self.P[L.P_HSTEPS] = self._horizon   # a check cut short by the raise
+                raise
             if mode >= 0:
                 decide = (time.perf_counter_ns() - t0) * 1e-3
                 self._chained = mode != MODE_FALLBACK or self._chained
@@ -477,7 +484,8 @@ class IntervalGuard:
         if kind == "recover":
             self._chained = False
             t0 = time.perf_counter_ns()
-            t1, t2 = recovery_step(self.P, q1, q2, v1, v2, r, float(tn1), float(tn2), use_tn)
+            t1, t2 = recovery_step(self.P, q1, q2, v1, v2, r, float(tn1), float(tn2), use_tn,
+                                   self._work)
             decide = (time.perf_counter_ns() - t0) * 1e-3
             self._remember(q1, q2, v1, v2, t1, t2)
             if self._pending:
@@ -494,9 +502,13 @@ class IntervalGuard:
                                               int(P[L.P_NSUB]))
                 shift += self.dt
         t0 = time.perf_counter_ns()
-        t1, t2, mode, boxes, raw1, raw2 = guard_step(self.P, q1, q2, v1, v2, r, tn1, tn2,
-                                                     use_tn, shift, *self._last, self.timing,
-                                                     self._chained, self._work)
+        try:
+            t1, t2, mode, boxes, raw1, raw2 = guard_step(self.P, q1, q2, v1, v2, r, tn1, tn2,
+                                                         use_tn, shift, *self._last,
+                                                         self.timing, self._chained, self._work)
+        except BaseException:
+            self.P[L.P_HSTEPS] = self._horizon   # a check cut short by the raise
+            raise
         decide = (time.perf_counter_ns() - t0) * 1e-3
         self._chained = mode != MODE_FALLBACK or self._chained
         self._remember(q1, q2, v1, v2, t1, t2)

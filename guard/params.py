@@ -235,7 +235,7 @@ class GuardParams:
             raise ValueError(f"GuardParams.delay_steps must be an integer in -1..100, got {self.delay_steps!r}")
         for n in ("max_boxes", "max_cell_depth", "refine_iters", "max_plan_steps"):
             v = getattr(self, n)
-            if not isinstance(v, (int, np.integer)) or v < 0:
+            if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)) or v < 0:
                 raise ValueError(f"GuardParams.{n} must be a non-negative integer, got {v!r}")
         if self.max_boxes < 1:
             raise ValueError("GuardParams.max_boxes must be >= 1")

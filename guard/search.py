@@ -374,7 +374,9 @@ def _accept_counted(P, s, t1, t2, xj, bj, timing, strict):
         left = 0.5 * left
     if left < 1.0:
         return False
-    # the horizon is read by the plans deep inside accept; cut for this check, restored after
+    # The horizon is read by the plans deep inside accept: cut for this check, restored after
+    # (IntervalGuard restores it too should a kernel raise in between; left cut, it would
+    # only refuse more).
     h = P[P_HSTEPS]
     P[P_HSTEPS] = min(h, math.floor(left))
     ok, n = accept(P, s.q1, s.q2, s.dq1, s.dq2, t1, t2, xj, bj, timing, strict)
@@ -997,14 +999,15 @@ def guard_step(P, q1, q2, dq1, dq2, r, tn1, tn2, use_tn, shift, pu1, pu2, timing
 
 
 @njit(cache=True)
-def recovery_step(P, q1, q2, dq1, dq2, r, tn1, tn2, use_tn):
+def recovery_step(P, q1, q2, dq1, dq2, r, tn1, tn2, use_tn, work):
     """Mode 4's torque (:func:`guard.backup.recovery_torque_aimed`): a joint beyond its limit
     is brought back, a joint inside aims where the search would (:func:`target_velocity`
     of the nominal torque at the clamped measurement, approached at β's rate). Braking the
     inside joint instead froze it wherever noise the guard was not told of read the other
     joint beyond its limit: on paper-high with σ = 1e-4 rad, 38 % of the steps were mode 4,
     joint 1 stood 2.7e-2 rad short of its target, and the torque flipped at 37 /s between
-    the two modes (docs/design.md §11)."""
+    the two modes (docs/design.md §11). ``work``: as in :func:`guard_kernel` (no plan is
+    checked here; it stays as the caller set it)."""
     c1, c2, w1, w2, tn1, tn2, qn1, qn2 = _clamped_nominal(P, q1, q2, dq1, dq2, r, tn1, tn2,
                                                          use_tn, 0.0)
     r1 = recovery_margin(P, 0)
@@ -1015,7 +1018,7 @@ def recovery_step(P, q1, q2, dq1, dq2, r, tn1, tn2, use_tn):
         # randomized ±10 % arm whose buffer was 6.2 rad, until it passed a limit by 0.29
         # rad). The joints inside brake.
         return recovery_torque(P, q1, q2, dq1, dq2)
-    s = step_context(P, c1, c2, w1, w2, np.zeros(2))
+    s = step_context(P, c1, c2, w1, w2, work)
     wt1, wt2 = target_velocity(P, s, tn1, tn2, qn1, qn2)
     # A joint inside aims under its one-joint braking curve. One already faster than that
     # toward a limit can stop only with the other joint's help, which β's plan (the one

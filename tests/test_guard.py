@@ -510,7 +510,28 @@ def test_a_work_bound_caps_every_decision_and_every_step_stays_certified(world):
     # covered, which the bound leaves as it is)
 
 
+@pytest.mark.parametrize("delay", [0, 1])
+def test_a_work_bound_that_never_binds_changes_nothing_and_leaves_the_parameters(delay):
+    """The counting and the horizon cut are transparent: a bound no decision reaches gives
+    the unbounded guard's torques and modes to the bit, under either master ordering, and
+    the parameter vector is the same after the run as before (the cut is restored); a bound
+    that binds leaves it the same too."""
+    ref = PaperReference()
+    q0, dq0, _ = ref(0.0)
+    out = {}
+    for cap in (0, 10**9, 150):
+        g = IntervalGuard(PAPER_ARM, PAPER_LOW, 1e-3, GuardParams(max_plan_steps=cap))
+        before = g.P.copy()
+        tr = simulate(g, Plant(PAPER_ARM, PAPER_LOW, q0, dq0), ref, 1e-3, 2.0, delay_steps=delay)
+        assert np.array_equal(g.P, before)
+        assert tr.metrics().max_violation_rad == 0.0
+        out[cap] = tr
+    assert np.array_equal(out[0].tau, out[10**9].tau, equal_nan=True)
+    assert np.array_equal(out[0].mode, out[10**9].mode)
+    assert not np.array_equal(out[0].tau, out[150].tau, equal_nan=True)
+
+
 def test_a_work_bound_is_checked():
-    for bad in (-1, 1.5, "10"):
+    for bad in (-1, 1.5, "10", True):
         with pytest.raises(ValueError, match="max_plan_steps"):
             GuardParams(max_plan_steps=bad)
