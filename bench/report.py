@@ -457,10 +457,10 @@ def _safety_sentence(e: dict) -> str:
                 f"{e['violations']} violations, {e['fallback_steps']} fallback steps, "
                 f"smallest clearance {e['min_clearance_rad']:.2e} rad, slowest step "
                 f"{e['step_us_max'] / 1e3:.1f} ms. Per δt: {per}.")
-    ran = (f" ({e['run']} run: the others' guards build on another certificate)"
+    ran = (f", {e['run']} of them run (the others' guards build on another certificate)"
            if e.get("run", e["tried"]) != e["tried"] else "")
-    return (f"`{e['label']}`: {e['tried']} scenarios{ran} ({e['t_end_s']:g} s each) in "
-            f"{e['wall_s']:.0f} s, {e['violations']} violations, {e['fallback_steps']} "
+    return (f"`{e['label']}`: {e['tried']} scenarios{ran}, {e['t_end_s']:g} s each, in "
+            f"{e['wall_s']:.0f} s: {e['violations']} violations, {e['fallback_steps']} "
             f"fallback steps, smallest clearance {e['min_clearance_rad']:.2e} rad "
             f"(worst by the search's score: {e['worst']['description']}, "
             f"δt = {e['worst']['dt'] * 1e3:g} ms)"
