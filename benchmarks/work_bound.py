@@ -2,10 +2,11 @@
 tracking and what it saves in the slowest decision, each scenario run with and without it
 (a script, not a timed test; docs/design.md §4.5).
 
-    python benchmarks/work_bound.py [--n 200 --seed 250 --bound 600 --jobs 2]
+    python benchmarks/work_bound.py [--n 200 --seed 250 --bound 600 --jobs 2] [--uncertainty 0.1]
 
-Every scenario of ``bench.randomized`` (δt 1-20 ms, both master orderings, the exact model)
-runs twice, the guard unbounded and bounded. Written to ``reports/work_bound.json``: per run
+Every scenario of ``bench.randomized`` (δt 1-20 ms, both master orderings; the exact model,
+or with ``--uncertainty`` the true plant drawn in that box and the guard told it) runs
+twice, the guard unbounded and bounded. Written to ``reports/work_bound.json``: per run
 the violations and mode-2 steps of each, the excess RMS of each, the decision's p99 and max
 [µs] and the most plan steps a decision spent (on new actions, and in all); and a summary
 (violations, runs whose bounded excess is more than 1.1× and 2× the unbounded one, the
@@ -29,6 +30,8 @@ sys.path.insert(0, str(ROOT))
 
 def _one(args) -> dict:
     """Both runs of one scenario table."""
+    import warnings
+
     import scipy.linalg  # noqa: F401 - loaded before numba (see fmu_src/armguard_fmu.py)
 
     from bench.runner import WorkRecorder, build, run
@@ -37,7 +40,10 @@ def _one(args) -> dict:
     sc = scenario_from_entry(name, entry)
     row = {"scenario": name, "dt": sc.dt, "master": sc.master}
     for label, opts in (("free", None), ("bounded", {"max_plan_steps": bound})):
-        rec = WorkRecorder(build(sc, "interval", opts))
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")   # no tube: the row's certificate says so
+            rec = WorkRecorder(build(sc, "interval", opts))
+        row["certificate"] = rec.certificate
         tr = run(sc, "interval", ctrl=rec).trace
         m = tr.metrics()
         d = tr.decide_us[np.isfinite(tr.decide_us)]
@@ -59,6 +65,12 @@ def summarize(rows: list, bound: int) -> dict:
         return b / f if f > 1e-7 else (1.0 if b <= 1e-7 else np.inf)
     ratios = np.array([ratio(r) for r in rows])
     return {"bound": bound, "runs": len(rows),
+            "certificates": {c: sum(r.get("certificate") == c for r in rows)
+                             for c in sorted({r.get("certificate", "") for r in rows})},
+            "violations_by_certificate": {
+                c: {k: sum(r[k]["max_violation_rad"] > 0 for r in rows
+                           if r.get("certificate") == c) for k in ("free", "bounded")}
+                for c in sorted({r.get("certificate", "") for r in rows})},
             "violations": {k: sum(r[k]["max_violation_rad"] > 0 for r in rows)
                            for k in ("free", "bounded")},
             "fallback_steps": {k: sum(r[k]["fallbacks"] for r in rows) for k in ("free", "bounded")},
@@ -82,19 +94,25 @@ def main() -> int:
     ap.add_argument("--seed", type=int, default=250)
     ap.add_argument("--bound", type=int, default=600, help="max_plan_steps of the bounded runs")
     ap.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
+    ap.add_argument("--uncertainty", type=float, default=0.0,
+                    help="true plants within ±this of the model, guard told so (default 0)")
     ap.add_argument("--out", default=str(ROOT / "reports" / "work_bound.json"))
     a = ap.parse_args()
     if a.n < 1 or a.bound < 1 or a.jobs < 1:
         ap.error("--n, --bound and --jobs must be >= 1")
+    if not 0 <= a.uncertainty < 0.5:
+        ap.error("--uncertainty must be in [0, 0.5)")
     from tqdm import tqdm
 
     from bench.randomized import random_entries
     from benchmarks.safety import _commit
-    entries = random_entries(a.n, a.seed, masters=("gauss-seidel", "jacobi"))
+    entries = random_entries(a.n, a.seed, masters=("gauss-seidel", "jacobi"),
+                             uncertainty=a.uncertainty, jobs=a.jobs, progress=True)
     tasks = [(k, e, a.bound) for k, e in entries.items()]
     with ProcessPoolExecutor(a.jobs) as ex:
         rows = list(tqdm(ex.map(_one, tasks), total=len(tasks), desc="work bound", unit="scenario"))
-    out = {"commit": _commit(), "seed": a.seed, "summary": summarize(rows, a.bound), "runs": rows}
+    out = {"commit": _commit(), "seed": a.seed, "uncertainty": a.uncertainty,
+           "summary": summarize(rows, a.bound), "runs": rows}
     Path(a.out).write_text(json.dumps(out, indent=1))
     print(json.dumps(out["summary"], indent=1))
     return 0
