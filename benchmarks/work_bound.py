@@ -88,6 +88,13 @@ def summarize(rows: list, bound: int) -> dict:
                                        for k in ("free", "bounded")}}
 
 
+def dumps(out: dict) -> str:
+    """The record as JSON: the summary indented, one line per run."""
+    head = json.dumps({k: v for k, v in out.items() if k != "runs"}, indent=1)
+    runs = ",\n  ".join(json.dumps(r) for r in out["runs"])
+    return head[:-2] + f',\n "runs": [\n  {runs}\n ]\n}}\n'
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=200, help="scenarios")
@@ -113,7 +120,7 @@ def main() -> int:
         rows = list(tqdm(ex.map(_one, tasks), total=len(tasks), desc="work bound", unit="scenario"))
     out = {"commit": _commit(), "seed": a.seed, "uncertainty": a.uncertainty,
            "summary": summarize(rows, a.bound), "runs": rows}
-    Path(a.out).write_text(json.dumps(out, indent=1))
+    Path(a.out).write_text(dumps(out))
     print(json.dumps(out["summary"], indent=1))
     return 0
 
