@@ -598,11 +598,11 @@ def _pcts(d: dict) -> str:
     return f"{d['p50']:g} / {d['p99']:g} / {d['max']:g}"
 
 
-def _section_latency(page: _Page, lat: dict | None, wb: dict | None = None) -> None:
+def _section_latency(page: _Page, lat: dict | None, wbs=()) -> None:
     """``latency.json`` (``benchmarks/latency.py``): start-up, the Python API beside a bare
     OSQP solve, ``ArmGuard.fmu`` at every δt, and the work bound's trade-off, all measured
-    side by side in one run; ``work_bound.json`` (``benchmarks/work_bound.py``): the bound
-    on randomized scenarios."""
+    side by side in one run; ``wbs``: records of ``benchmarks/work_bound.py`` (the bound on
+    randomized scenarios)."""
     if not lat:
         return
     page.heading(2, "Latency (one run, side by side)")
@@ -626,7 +626,7 @@ def _section_latency(page: _Page, lat: dict | None, wb: dict | None = None) -> N
                 "defaults: doStep [µs]": _pcts(v["defaults_doStep"]),
                 **({f"{bkey} [µs]": _pcts(v[bkey])} if bkey else {})}
                for k, v in lat["fmu_paper_high"].items() if isinstance(v, dict)])
-    wb_random, wb = wb, lat.get("work_bound_1ms")
+    wb = lat.get("work_bound_1ms")
     if wb:
         page.heading(3, "The work bound (GuardParams.max_plan_steps) at 1 ms")
         page.para("Plant = model; 0 is the unbounded guard (the default). A bound refuses the "
@@ -639,13 +639,19 @@ def _section_latency(page: _Page, lat: dict | None, wb: dict | None = None) -> N
                     "decision [µs]": _pcts(r["decision"]),
                     "plan steps": _pcts(r["plan_steps"])}
                    for sc, rows in wb.items() for b, r in rows.items()])
-    if wb_random:
-        s = wb_random["summary"]
+    for wr in wbs:
+        s = wr["summary"]
+        u = wr.get("uncertainty", 0.0)
+        box = (f"±{u * 100:g} % declared ({', '.join(f'{v} on the {k}' for k, v in s['certificates'].items())})"
+               if u else "the exact model")
         page.para(
             f"On {s['runs']} randomized scenarios (`benchmarks/work_bound.py`, seed "
-            f"{wb_random['seed']}, commit {wb_random['commit']}; δt 1–20 ms, both orderings, "
-            f"the exact model), each run with and without a bound of {s['bound']}: violations "
-            f"{s['violations']['free']} and {s['violations']['bounded']}, mode-2 steps "
+            f"{wr['seed']}, commit {wr['commit']}; δt 1–20 ms, both orderings, "
+            f"{box}), each run with and without a bound of {s['bound']}: violations "
+            f"{s['violations']['free']} and {s['violations']['bounded']}"
+            + (f" (on the tube {vt['free']} and {vt['bounded']})"
+               if (vt := s.get("violations_by_certificate", {}).get("tube")) and u else "")
+            + ", mode-2 steps "
             f"{s['fallback_steps']['free']} and {s['fallback_steps']['bounded']}; the most plan "
             f"steps one decision spent on new actions {s['new_plan_steps_max']['free']} and "
             f"{s['new_plan_steps_max']['bounded']} ({s['plan_steps_max']['free']} and "
@@ -677,7 +683,8 @@ def build_report(out: Path = Path("reports"), valid_zone: bool = True) -> list[P
     _section_robust(page, _read_json(out / "robust.json", None), safety)
     _section_tube_coverage(page, _read_json(out / "tube_coverage.json", None))
     _section_latency(page, _read_json(out / "latency.json", None),
-                     _read_json(out / "work_bound.json", None))
+                     [w for w in (_read_json(out / f, None) for f in
+                                  ("work_bound.json", "work_bound_robust.json")) if w])
     _section_tables(page, recs)
     if vz_counts:
         page.heading(2, "Valid zone: certificate vs sampling")
