@@ -100,8 +100,9 @@ class AttackResult:
         viol = sum(t.clearance_rad < 0 for t in ran)
         fb = sum(t.fallbacks for t in ran)
         return (f"{head}; violations: {viol}; fallback steps: {fb}; smallest clearance "
-                f"{w.clearance_rad:.3e} rad ({w.entry['description']}, "
-                f"δt = {w.entry['dt'] * 1e3:g} ms)")
+                f"{self.min_clearance_rad:.3e} rad; worst by the score (clearance less 1 µrad "
+                f"per fallback step): {w.clearance_rad:.3e} rad, {w.entry['description']}, "
+                f"δt = {w.entry['dt'] * 1e3:g} ms")
 
     def write(self, path, k: int = 10) -> Path:
         """The ``k`` worst scenarios run as a replayable scenario file."""

@@ -150,13 +150,13 @@ def work_bound() -> dict:
     return out
 
 
-def twin_kernel(sc, options=None):
+def twin_kernel(sc):
     """A guard twin of the FMU's (same model, limits, δt, defaults) and the ``twin`` callback
     of :func:`fmu_src.master.run_fmus` that feeds it the FMU's inputs after each ``doStep``
     and returns its decision time [µs]; the torques it answered are kept in ``.tau`` (they
     must be the FMU's: the same decision was timed)."""
-    from guard import GuardParams, IntervalGuard
-    g = IntervalGuard(sc.model, sc.limits, sc.dt, GuardParams(**(options or {})))
+    from guard import IntervalGuard
+    g = IntervalGuard(sc.model, sc.limits, sc.dt)
     g.warmup()
     taus = []
 
