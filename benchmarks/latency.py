@@ -117,10 +117,8 @@ def work_bound() -> dict:
     """Section 5: ``{"<scenario> <declared>": {bound: row}}``."""
     import warnings
 
-    from bench.runner import WorkRecorder
+    from bench.runner import WorkRecorder, build, run
     from bench.scenarios import get_scenario
-    from guard import GuardParams, IntervalGuard
-    from guard.sim import Plant, simulate
 
     out = {}
     for declared, kw, bounds in (("exact", {}, BOUNDS),
@@ -131,15 +129,11 @@ def work_bound() -> dict:
             for cap in bounds:
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore")   # no tube: said by the certificate row
-                    g = IntervalGuard(sc.model, sc.limits, sc.dt,
-                                      GuardParams(max_plan_steps=cap, **kw))
-                g.warmup()
-                c = WorkRecorder(g)
-                tr = simulate(c, Plant(sc.arm, sc.limits, sc.q0, sc.dq0), sc.reference, sc.dt,
-                              sc.t_end)
+                    c = WorkRecorder(build(sc, "interval", {"max_plan_steps": cap, **kw}))
+                tr = run(sc, "interval", ctrl=c).trace
                 m = tr.metrics()
                 w = np.array(c.work, float).sum(axis=1)
-                rows[str(cap)] = {"certificate": g.certificate, "decision": pct(tr.decide_us),
+                rows[str(cap)] = {"certificate": c.certificate, "decision": pct(tr.decide_us),
                                   "plan_steps": pct(w),
                                   "excess_rms_rad": float(m.excess_rms_rad),
                                   "max_violation_rad": float(m.max_violation_rad),

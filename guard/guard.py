@@ -464,7 +464,6 @@ class IntervalGuard:
         """
         use_tn = tau_nom is not None
         tn1, tn2 = tau_nom if use_tn else (0.0, 0.0)
-        self._work[:] = 0.0   # a step the search does not make spends no plan step
         kind, why = "ok", ""
         # the common case in the kernel; the reason is worded only for the others
         if not inputs_ok(self.P, q1, q2, v1, v2, r, float(tn1), float(tn2),
@@ -476,6 +475,7 @@ class IntervalGuard:
                 kind, why = "bad", "non-finite reference or nominal torque"
         if kind == "bad":
             self._chained = False
+            self._work[:] = 0.0   # no search, no plan step (the kernels set it otherwise)
             t1, t2 = self._safe_output((q1, q2), (v1, v2))
             return t1, t2, int(Mode.BAD_INPUT), 0, t1, t2, float("nan"), why
         if kind == "ok" and self._recovering and not recovered(self.P, q1, q2):

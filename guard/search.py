@@ -1006,8 +1006,9 @@ def recovery_step(P, q1, q2, dq1, dq2, r, tn1, tn2, use_tn, work):
     inside joint instead froze it wherever noise the guard was not told of read the other
     joint beyond its limit: on paper-high with σ = 1e-4 rad, 38 % of the steps were mode 4,
     joint 1 stood 2.7e-2 rad short of its target, and the torque flipped at 37 /s between
-    the two modes (docs/design.md §11). ``work``: as in :func:`guard_kernel` (no plan is
-    checked here; it stays as the caller set it)."""
+    the two modes (docs/design.md §11). ``work``: as in :func:`guard_kernel`, set to zero
+    (no plan is checked here)."""
+    work[:] = 0.0
     c1, c2, w1, w2, tn1, tn2, qn1, qn2 = _clamped_nominal(P, q1, q2, dq1, dq2, r, tn1, tn2,
                                                          use_tn, 0.0)
     r1 = recovery_margin(P, 0)
